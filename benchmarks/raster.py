@@ -143,7 +143,7 @@ def _lean_composite(sel, xs, ys):
     c = sel["conic"]
     maha = c[:, :1] * dx * dx + 2 * c[:, 1:2] * dx * dy + c[:, 2:] * dy * dy
     a = torch.clamp_max(sel["opacity"][:, None] * torch.exp(-0.5 * maha), R.ALPHA_MAX)
-    a = torch.where((maha <= R.CUTOFF_MAHA) & (a >= R.ALPHA_MIN), a, torch.zeros_like(a))
+    a = torch.where(a >= R.ALPHA_MIN, a, torch.zeros_like(a))
     t = torch.cumprod(torch.cat([torch.ones_like(a[:1]), 1 - a[:-1]], 0), 0)
     w = a * t
     acc = w.sum(0)

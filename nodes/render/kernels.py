@@ -3,8 +3,9 @@
 Pipeline (one camera), all arrays on Warp's CPU device, sharing memory with torch tensors:
 
 1. ``project`` (per Gaussian, differentiable by Warp's generated adjoint — straight-line code, no loop):
-   EWA screen covariance, conic, camera depth, opacity, SH colour, camera-facing shortest axis, 3σ radius
-   and the per-Gaussian Mahalanobis cut-off ``min(9, 2 ln(255 o))`` (beyond it α < 1/255 or outside 3σ).
+   EWA screen covariance, conic, camera depth, opacity, SH colour, camera-facing shortest axis, and the
+   opacity-aware extent: the Mahalanobis cut-off ``2 ln(255 o)`` solves o·exp(−½d²) = 1/255 (gsplat /
+   StopThePop tight bounds), so a pair counts iff α >= 1/255 and nothing else; radius = ⌈√(cut·λ_max)⌉.
 2. depth order: ``radix_sort_pairs`` over float depths (stable, so equal depths keep index order).
 3. ``count_tiles`` / ``emit_tiles`` (per Gaussian, index order for sequential reads; each Gaussian's
    chunk placed at its depth rank): the 16×16 tiles whose pixel-centre rectangle meets the cut-off
@@ -34,7 +35,6 @@ wp.init()
 TILE = 16
 
 LOWPASS = wp.constant(0.3)
-CUTOFF_MAHA = wp.constant(9.0)
 ALPHA_MIN = wp.constant(1.0 / 255.0)
 ALPHA_MAX = wp.constant(0.99)
 T_MIN = wp.constant(1.0e-4)
@@ -141,19 +141,22 @@ def project(
     det = a * c - b * b
     if det <= 0.0:
         return
+    o = 1.0 / (1.0 + wp.exp(-logits[i])) * oscale[i]  # oscale: per-Gaussian part weight ω_p(i) (1 by default)
+    if 255.0 * o <= 1.0:  # α = o·G < 1/255 at every pixel
+        return
+    cut = 2.0 * wp.log(255.0 * o)  # opacity-aware extent: o·exp(-cut/2) = 1/255
     mid = 0.5 * (a + c)
     lam = mid + wp.sqrt(wp.max(mid * mid - det, 0.0))
-    r = wp.ceil(3.0 * wp.sqrt(lam))
+    r = wp.ceil(wp.sqrt(cut * lam))
     if u + r <= 0.0 or u - r >= float(width) or v + r <= 0.0 or v - r >= float(height):
         return
     inv_det = 1.0 / det
-    o = 1.0 / (1.0 + wp.exp(-logits[i])) * oscale[i]  # oscale: per-Gaussian part weight ω_p(i) (1 by default)
     mean2d[i] = wp.vec2(u, v)
     conic[i] = wp.vec3(c * inv_det, -b * inv_det, a * inv_det)
     depth[i] = z
     opacity[i] = o
     radii[i] = int(r)
-    cutoff[i] = wp.min(CUTOFF_MAHA, 2.0 * wp.log(wp.max(255.0 * o, 1.0e-20)))
+    cutoff[i] = cut
 
     dirv = m - cam_centre
     col = _eval_sh(sh, i, degree, wp.normalize(dirv)) + wp.vec3(0.5, 0.5, 0.5)
@@ -302,9 +305,7 @@ def _pair_maha(pix: wp.vec2, mu: wp.vec2, q: wp.vec3) -> float:
 
 @wp.func
 def _pair_alpha(maha: float, o: float) -> float:
-    """α of one (Gaussian, pixel) pair, 0 when it does not count (beyond 3σ or below 1/255)."""
-    if maha > CUTOFF_MAHA:
-        return 0.0
+    """α of one (Gaussian, pixel) pair, 0 when it does not count (below 1/255: the only cut-off)."""
     alpha = wp.min(ALPHA_MAX, o * wp.exp(-0.5 * maha))
     if alpha < ALPHA_MIN:
         return 0.0

@@ -5,10 +5,11 @@ contract, docs/rasteriser.md). It is slow (O(N·H·W) memory and time) and meant
 scenes and as the definition of what the Warp kernels compute:
 
 * projection: camera point t = W m + T (OpenCV), EWA ``Σ' = J W Σ Wᵀ Jᵀ + 0.3 I`` with the 3DGS
-  frustum clamp of x/z, y/z to ±1.3·tan(half fov) inside J only; Gaussians with z <= near or whose
-  3σ box misses the image are culled (radius 0);
-* cut-off: a pair (Gaussian, pixel) counts iff the Mahalanobis distance d·Σ'⁻¹·d <= 9 (3σ ellipse),
-  tile independent, and α = min(0.99, sigmoid(logit)·exp(-d·Σ'⁻¹·d / 2)) >= 1/255;
+  frustum clamp of x/z, y/z to ±1.3·tan(half fov) inside J only; Gaussians with z <= near, with
+  opacity o <= 1/255, or whose extent box misses the image are culled (radius 0);
+* cut-off: a pair (Gaussian, pixel) counts iff α = min(0.99, o·exp(-d·Σ'⁻¹·d / 2)) >= 1/255 (the 1/255
+  rule alone, tile independent); its extent is the ellipse d·Σ'⁻¹·d <= cut = 2 ln(255 o) (opacity-aware,
+  gsplat/StopThePop tight bounds), radius = ⌈√(cut·λ_max)⌉;
 * compositing front to back by camera z; a Gaussian is dropped, with all behind it, once including
   it would bring the transmittance below 1e-4 (INRIA/gsplat early stop);
 * colour = max(0, SH(view dir) + 0.5), view dir = normalize(mean - camera centre), INRIA SH basis.
@@ -34,9 +35,7 @@ SH_C3 = (-0.5900435899266435, 2.890611442640554, -0.4570457994644658, 0.37317633
          -0.4570457994644658, 1.445305721320277, -0.5900435899266435)
 
 LOWPASS = 0.3            # added to the 2D covariance diagonal (pixels²), anti-aliasing as in 3DGS
-CUTOFF_SIGMA = 3.0       # pairs beyond 3σ (Mahalanobis) do not count
-CUTOFF_MAHA = CUTOFF_SIGMA ** 2
-ALPHA_MIN = 1.0 / 255.0  # smaller alphas are skipped (their contribution is below 8-bit resolution)
+ALPHA_MIN = 1.0 / 255.0  # smaller alphas are skipped (their contribution is below 8-bit resolution); the only cut
 ALPHA_MAX = 0.99         # clamp, keeps 1 - α away from 0 so the backward can divide by it
 T_MIN = 1e-4             # early stop: transmittance floor
 FRUSTUM_CLAMP = 1.3      # J uses x/z clamped to ±1.3·tan(half fov) (3DGS), stabilises off-screen Gaussians
@@ -173,11 +172,13 @@ def project(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, widt
     dets = torch.where(det > 0, det, torch.ones_like(det))
     conic = torch.stack([c / dets, -b / dets, a / dets], -1)
 
+    opacity = torch.sigmoid(logit_opacities) if oscale is None else torch.sigmoid(logit_opacities) * oscale
     with torch.no_grad():
+        cut = extent_cutoff(opacity.detach())
         mid = 0.5 * (a + c)
         lam = mid + torch.sqrt(torch.clamp(mid * mid - det, min=0.0))
-        radius = torch.ceil(CUTOFF_SIGMA * torch.sqrt(torch.clamp(lam, min=0.0)))
-        visible = (z > near) & (det > 0)
+        radius = torch.ceil(torch.sqrt(cut.clamp_min(0.0) * torch.clamp(lam, min=0.0)))
+        visible = (z > near) & (det > 0) & (cut > 0)
         visible &= (u + radius > 0) & (u - radius < width) & (v + radius > 0) & (v - radius < height)
         radii = torch.where(visible, radius, torch.zeros_like(radius)).to(torch.int32)
 
@@ -190,9 +191,14 @@ def project(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, widt
     dirs = means - cam[None]
     dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     colors = torch.clamp_min(eval_sh(sh.to(dt), dirs, degree) + 0.5, 0.0)
-    opacity = torch.sigmoid(logit_opacities) if oscale is None else torch.sigmoid(logit_opacities) * oscale
     return {"mean2d": mean2d, "conic": conic, "depth": z, "opacity": opacity,
             "colors": colors, "normals": normals, "radii": radii, "visible": visible}
+
+
+def extent_cutoff(opacity: torch.Tensor) -> torch.Tensor:
+    """(N,) Mahalanobis extent 2 ln(255 o): o·exp(−cut/2) = 1/255, so α >= 1/255 exactly inside it
+    (<= 0: the Gaussian never reaches 1/255 and is culled). Opacity-aware tight bound (gsplat, StopThePop)."""
+    return 2.0 * torch.log(torch.clamp_min(opacity / ALPHA_MIN, 1e-30))
 
 
 def composite(proj, pix_x, pix_y, background, part_id):
@@ -207,7 +213,7 @@ def composite(proj, pix_x, pix_y, background, part_id):
     maha = conic[:, 0:1] * dx * dx + 2 * conic[:, 1:2] * dx * dy + conic[:, 2:3] * dy * dy
     alpha = torch.clamp_max(proj["opacity"][:, None] * torch.exp(-0.5 * maha), ALPHA_MAX)
     with torch.no_grad():
-        valid = (maha <= CUTOFF_MAHA) & (alpha >= ALPHA_MIN)
+        valid = alpha >= ALPHA_MIN
     alpha = torch.where(valid, alpha, torch.zeros_like(alpha))
     t_after = torch.cumprod(1 - alpha, dim=0)
     with torch.no_grad():
@@ -396,20 +402,21 @@ def surfel_project(means, log_scales, quats, logit_opacities, sh, w2c, intrinsic
     zs = torch.where(z > near, z, torch.ones_like(z))
     mean2d = torch.stack([tu[:, 2] / zs, tv[:, 2] / zs], -1)
     with torch.no_grad():
-        d3 = torch.tensor([9.0, 9.0, -1.0], dtype=dt)
+        cut = extent_cutoff(base["opacity"].detach())
+        d3 = torch.stack([cut, cut, -torch.ones_like(cut)], -1)   # boundary ρ3 = cut (dual conic)
         c22 = (tw * tw * d3).sum(-1)
         c22s = torch.where(c22 < 0, c22, -torch.ones_like(c22))
         xc = (tu * tw * d3).sum(-1) / c22s
         yc = (tv * tw * d3).sum(-1) / c22s
         ex = torch.sqrt(torch.clamp(xc * xc - (tu * tu * d3).sum(-1) / c22s, min=1e-4))
         ey = torch.sqrt(torch.clamp(yc * yc - (tv * tv * d3).sum(-1) / c22s, min=1e-4))
-        r2 = 2.1214
+        r2 = torch.sqrt(cut.clamp_min(0.0) / SURFEL_LOWPASS) + 1e-3   # low-pass disk ρ2 <= cut, + margin
         u, v = mean2d[:, 0], mean2d[:, 1]
         x_lo, x_hi = torch.minimum(xc - ex, u - r2), torch.maximum(xc + ex, u + r2)
         y_lo, y_hi = torch.minimum(yc - ey, v - r2), torch.maximum(yc + ey, v + r2)
         hx, hy = 0.5 * (x_hi - x_lo) + 0.5, 0.5 * (y_hi - y_lo) + 0.5
         bx, by = 0.5 * (x_hi + x_lo), 0.5 * (y_hi + y_lo)
-        visible = (z > near) & (c22 < 0)
+        visible = (z > near) & (c22 < 0) & (cut > 0)
         visible &= (bx + hx > 0) & (bx - hx < width) & (by + hy > 0) & (by - hy < height)
         radii = torch.where(visible, torch.ceil(torch.maximum(hx, hy)), torch.zeros_like(hx)).to(torch.int32)
         cam = -Rcw.T @ tcw
@@ -428,7 +435,7 @@ def _pairs_3dgs(sel, xs, ys):
     maha = c[:, 0:1] * dx * dx + 2 * c[:, 1:2] * dx * dy + c[:, 2:3] * dy * dy
     alpha = torch.clamp_max(sel["opacity"][:, None] * torch.exp(-0.5 * maha), ALPHA_MAX)
     with torch.no_grad():
-        valid = (maha <= CUTOFF_MAHA) & (alpha >= ALPHA_MIN)
+        valid = alpha >= ALPHA_MIN
     return alpha, valid, sel["depth"][:, None].expand_as(alpha)
 
 
@@ -452,7 +459,7 @@ def _pairs_surfel(sel, xs, ys):
     z = torch.where(use3, tw[..., 0] * u + tw[..., 1] * v + tw[..., 2], tw[..., 2].expand_as(u))
     alpha = torch.clamp_max(sel["opacity"][:, None] * torch.exp(-0.5 * rho), ALPHA_MAX)
     with torch.no_grad():
-        valid = (rho <= CUTOFF_MAHA) & (alpha >= ALPHA_MIN) & ~par
+        valid = (alpha >= ALPHA_MIN) & ~par
     return alpha, valid, z
 
 
@@ -541,7 +548,7 @@ def _rasterize_dense_modes(means, log_scales, quats, logit_opacities, sh, w2c, i
 
 def rasterize_tiled_torch(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, width: int, height: int, *,
                           sh_degree: int | None = None, background=None, near: float = 0.01, tile: int = 64):
-    """A tiled pure-torch rasteriser (benchmark peer): per tile only the Gaussians whose 3σ box touches it.
+    """A tiled pure-torch rasteriser (benchmark peer): per tile only the Gaussians whose extent box touches it.
 
     Same maths as ``rasterize_dense`` (rgb and alpha only, autograd); the speed baseline of DESIGN §9.
     """

@@ -7,14 +7,16 @@ Rows Tu, Tv, Tw of M give, for the pixel centre (x, y), the planes hu = x·Tw �
 intersection (u, v, 1) ∝ hu × hv is where the pixel ray meets the splat plane (2DGS, Huang et al. 2024).
 
 Per pair: ρ3 = u² + v², ρ2 = 2·|pixel − projected centre|² (the 2DGS screen-space low-pass, filter
-σ = 1/√2 px), ρ = min(ρ3, ρ2); the pair counts iff ρ <= 9 and α = min(0.99, o·exp(−ρ/2)) >= 1/255; its
+σ = 1/√2 px), ρ = min(ρ3, ρ2); the pair counts iff α = min(0.99, o·exp(−ρ/2)) >= 1/255 (the only cut-off:
+ρ <= cut = 2 ln(255 o), the opacity-aware extent); its
 depth is the camera z of the ray–plane intersection, Tw·(u, v, 1), where ρ3 <= ρ2, else the centre z.
 Depth distortion per pixel: Σ_{i>j} wᵢ wⱼ (zᵢ − zⱼ)² (camera z, not NDC; scene units²). Mesh occlusion
 tests the pair depth (where the pixel ray meets the disk), not the centre z as the 3DGS mode does.
 
 Binning reuses ``kernels.count_tiles``/``emit_tiles`` with a per-Gaussian axis-aligned ellipse that
-circumscribes the union of the 3σ disk's screen bounding box (exact, from the dual conic M·diag(1,1,−1)·Mᵀ
-of the disk boundary) and the low-pass disk of radius √4.5 px, so no counting pair is missed.
+circumscribes the union of the √cut-σ disk's screen bounding box (exact, from the dual conic
+M·diag(1,1,−1)·Mᵀ of the disk boundary) and the low-pass disk of radius √(cut/2) px, so no counting pair is
+missed.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import warp as wp
 from . import kernels as K
 
 SURFEL_LOWPASS = wp.constant(2.0)      # ρ2 = 2·d² (2DGS FilterInvSquare)
-LOWPASS_RADIUS = wp.constant(2.1214)   # sqrt(9 / 2) + margin: beyond it ρ2 > 9
+LOWPASS_MARGIN = wp.constant(1.0e-3)   # px added to the low-pass radius √(cut/2) (beyond it ρ2 > cut)
 BOX_MARGIN = wp.constant(0.5)          # px added to the binning box half extents
 PARALLEL_EPS = wp.constant(1.0e-12)
 
@@ -50,6 +52,10 @@ def surfel_project(
     cutoff[i] = -1.0
     if z <= near:
         return
+    o = 1.0 / (1.0 + wp.exp(-logits[i])) * oscale[i]
+    if 255.0 * o <= 1.0:  # α < 1/255 everywhere
+        return
+    cut = 2.0 * wp.log(255.0 * o)  # opacity-aware extent: o·exp(-cut/2) = 1/255
     R = K._quat_to_mat(quats[i])
     ls = log_scales[i]
     a = rot * wp.vec3(R[0, 0], R[1, 0], R[2, 0]) * wp.exp(ls[0])
@@ -57,31 +63,31 @@ def surfel_project(
     row_u = wp.vec3(fx * a[0] + cx * a[2], fx * b[0] + cx * b[2], fx * t[0] + cx * t[2])
     row_v = wp.vec3(fy * a[1] + cy * a[2], fy * b[1] + cy * b[2], fy * t[1] + cy * t[2])
     row_w = wp.vec3(a[2], b[2], t[2])
-    # 3σ boundary: dual conic C* = M3 diag(1, 1, -1) M3ᵀ with M3 = M diag(3, 3, 1)
-    c22 = 9.0 * (row_w[0] * row_w[0] + row_w[1] * row_w[1]) - row_w[2] * row_w[2]
-    if c22 >= 0.0:  # the 3σ disk reaches the camera plane: no bounded image
+    # boundary ρ3 = cut: dual conic C* = M3 diag(1, 1, -1) M3ᵀ with M3 = M diag(√cut, √cut, 1)
+    c22 = cut * (row_w[0] * row_w[0] + row_w[1] * row_w[1]) - row_w[2] * row_w[2]
+    if c22 >= 0.0:  # the cut disk reaches the camera plane: no bounded image
         return
-    c02 = 9.0 * (row_u[0] * row_w[0] + row_u[1] * row_w[1]) - row_u[2] * row_w[2]
-    c12 = 9.0 * (row_v[0] * row_w[0] + row_v[1] * row_w[1]) - row_v[2] * row_w[2]
-    c00 = 9.0 * (row_u[0] * row_u[0] + row_u[1] * row_u[1]) - row_u[2] * row_u[2]
-    c11 = 9.0 * (row_v[0] * row_v[0] + row_v[1] * row_v[1]) - row_v[2] * row_v[2]
+    c02 = cut * (row_u[0] * row_w[0] + row_u[1] * row_w[1]) - row_u[2] * row_w[2]
+    c12 = cut * (row_v[0] * row_w[0] + row_v[1] * row_w[1]) - row_v[2] * row_w[2]
+    c00 = cut * (row_u[0] * row_u[0] + row_u[1] * row_u[1]) - row_u[2] * row_u[2]
+    c11 = cut * (row_v[0] * row_v[0] + row_v[1] * row_v[1]) - row_v[2] * row_v[2]
     xc = c02 / c22
     yc = c12 / c22
     ex = wp.sqrt(wp.max(xc * xc - c00 / c22, 1.0e-4))
     ey = wp.sqrt(wp.max(yc * yc - c11 / c22, 1.0e-4))
     u = row_u[2] / z
     v = row_v[2] / z
-    x_lo = wp.min(xc - ex, u - LOWPASS_RADIUS)
-    x_hi = wp.max(xc + ex, u + LOWPASS_RADIUS)
-    y_lo = wp.min(yc - ey, v - LOWPASS_RADIUS)
-    y_hi = wp.max(yc + ey, v + LOWPASS_RADIUS)
+    r2 = wp.sqrt(cut / SURFEL_LOWPASS) + LOWPASS_MARGIN
+    x_lo = wp.min(xc - ex, u - r2)
+    x_hi = wp.max(xc + ex, u + r2)
+    y_lo = wp.min(yc - ey, v - r2)
+    y_hi = wp.max(yc + ey, v + r2)
     hx = 0.5 * (x_hi - x_lo) + BOX_MARGIN
     hy = 0.5 * (y_hi - y_lo) + BOX_MARGIN
     bx = 0.5 * (x_hi + x_lo)
     by = 0.5 * (y_hi + y_lo)
     if bx + hx <= 0.0 or bx - hx >= float(width) or by + hy <= 0.0 or by - hy >= float(height):
         return
-    o = 1.0 / (1.0 + wp.exp(-logits[i])) * oscale[i]
     mean2d[i] = wp.vec2(u, v)
     tu[i] = row_u
     tv[i] = row_v
@@ -91,7 +97,7 @@ def surfel_project(
     radii[i] = int(wp.ceil(wp.max(hx, hy)))
     bin_mu[i] = wp.vec2(bx, by)
     bin_conic[i] = wp.vec3(0.5 / (hx * hx), 0.0, 0.5 / (hy * hy))  # circumscribes the box (corners at 1)
-    cutoff[i] = wp.where(o * 255.0 >= 1.0, 1.0, -1.0)
+    cutoff[i] = 1.0
 
     dirv = m - cam_centre
     col = K._eval_sh(sh, i, degree, wp.normalize(dirv)) + wp.vec3(0.5, 0.5, 0.5)

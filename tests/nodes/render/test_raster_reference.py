@@ -29,10 +29,11 @@ def test_isotropic_gaussian_on_axis_matches_closed_form():
     ys, xs = torch.meshgrid(torch.arange(H) + 0.5, torch.arange(W) + 0.5, indexing="ij")
     d2 = (xs - W / 2) ** 2 + (ys - H / 2) ** 2
     a = torch.sigmoid(torch.tensor(logit)) * torch.exp(-0.5 * d2 / var)
-    a = torch.where((d2 / var <= 9) & (a >= 1 / 255), a.clamp_max(0.99), torch.zeros_like(a))
+    a = torch.where(a >= 1 / 255, a.clamp_max(0.99), torch.zeros_like(a))  # the 1/255 rule alone
     torch.testing.assert_close(out["alpha"], a, atol=1e-6, rtol=1e-5)
     torch.testing.assert_close(out["rgb"], a[..., None] * torch.tensor([0.8, 0.4, 0.2]), atol=1e-6, rtol=1e-5)
-    assert out["radii"].item() == math.ceil(3 * math.sqrt(var))
+    cut = 2 * math.log(255 * float(torch.sigmoid(torch.tensor(logit))))   # opacity-aware extent (≈ 2.92σ here)
+    assert out["radii"].item() == math.ceil(math.sqrt(cut * var))
     assert torch.allclose(out["depth"][out["alpha"] >= 1e-4], torch.tensor(z))
 
 

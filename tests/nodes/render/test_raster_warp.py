@@ -19,9 +19,11 @@ W = H = 64
 # float32 tolerances: forward values are sums of ~100 terms of size <= 1 (error ~1e-6); the issue asks < 1e-4
 FWD_TOL = 1e-4
 # gradient tolerances (relative L2 1e-3 per group, cosine, elementwise): rasterkit.assert_grad_close
-# discontinuities: a pair within this band of the 3σ or 1/255 cut-off, or an early stop within this band
-# of T = 1e-4, may flip between float32 implementations; allow a few such pixels and nowhere else
-BAND_MAHA, BAND_ALPHA, BAND_T = 1e-3, 1e-5, 1e-7
+# discontinuities: a pair within this band of the 1/255 cut-off (the only one since the opacity-aware
+# extent), or an early stop within this band of T = 1e-4, may flip between float32 implementations; allow a
+# few such pixels and nowhere else
+BAND_ALPHA, BAND_T = 1e-5, 1e-7
+EXACT_TOL = 1e-4  # issue 19: max abs error everywhere (no flip budget) once tiles follow the 1/255 rule
 FLIP_BUDGET = 0.005
 
 
@@ -47,8 +49,8 @@ def _boundary_band(s, w2c, K, deg):
         c = sel["conic"]
         maha = c[:, :1] * dx * dx + 2 * c[:, 1:2] * dx * dy + c[:, 2:] * dy * dy
         a = sel["opacity"][:, None] * torch.exp(-0.5 * maha)
-        band = ((maha - R.CUTOFF_MAHA).abs() < BAND_MAHA) | ((a - R.ALPHA_MIN).abs() < BAND_ALPHA)
-        valid = (maha <= R.CUTOFF_MAHA) & (a >= R.ALPHA_MIN)
+        band = (a - R.ALPHA_MIN).abs() < BAND_ALPHA
+        valid = a >= R.ALPHA_MIN
         t = torch.cumprod(1 - torch.where(valid, a.clamp_max(R.ALPHA_MAX), torch.zeros_like(a)), 0)
         band |= (t - R.T_MIN).abs() < BAND_T
         return band.any(0).reshape(H, W)
@@ -82,6 +84,44 @@ def test_forward_matches_dense_reference(deg):
         assert (out["part_id"] == ref["part_id"]).float().mean() > 0.995
         assert torch.equal(out["radii"], ref["radii"])
         assert out["part_id"].dtype == torch.int32 and out["radii"].dtype == torch.int32
+
+
+def _alpha_flip_pixels(s, w2c, K):
+    """(H, W) bool: pixels with a pair whose float64 α is within a relative 1e-4 of 1/255. float32 rounding
+    of the screen mean alone (half an ulp ≈ 4e-6 px at x ≈ 64) moves α by ≈ 1e-5 relative there."""
+    with torch.no_grad():
+        p = R.project(*(s[k].double() for k in ARGS), w2c.double(), K.double(), W, H, 3, 0.01)
+        ys, xs = torch.meshgrid(torch.arange(H, dtype=torch.float64) + 0.5, torch.arange(W, dtype=torch.float64) + 0.5,
+                                indexing="ij")
+        dx = xs.reshape(1, -1) - p["mean2d"][:, :1]
+        dy = ys.reshape(1, -1) - p["mean2d"][:, 1:]
+        c = p["conic"]
+        a = p["opacity"][:, None] * torch.exp(-0.5 * (c[:, :1] * dx * dx + 2 * c[:, 1:2] * dx * dy + c[:, 2:] * dy * dy))
+        return (((a / R.ALPHA_MIN - 1).abs() < 1e-4) & p["visible"][:, None]).any(0).reshape(H, W)
+
+
+@pytest.mark.parametrize("opaque", [False, True])
+def test_tile_lists_follow_the_alpha_rule_exactly(opaque):
+    # issue 19: SH degree 3, 400 Gaussians, 3 views at 64², against the dense 1/255 reference in float64:
+    # max abs error <= 1e-4 (the 3σ tile cut lost up to 0.014 / 0.026 here between 3σ and 3.33σ). Only a pixel
+    # with a pair within 1e-4 (relative) of α = 1/255 may differ more: one float32 rounding flips it
+    s = R.random_scene(400, sh_degree=3, seed=0, scale_range=(-4.0, -2.0))
+    if opaque:
+        s["logit_opacities"] = s["logit_opacities"].abs() + 2.0   # extents reach ≈ 3.3σ
+    bg = torch.tensor([0.2, 0.5, 0.1])
+    worst, flips = 0.0, 0
+    for w2c, K in _cameras():
+        out = rasterize(*(s[k] for k in ARGS), w2c, K, W, H, background=bg)
+        ref = R.rasterize_dense(*(s[k].double() for k in ARGS), w2c.double(), K.double(), W, H,
+                                background=bg.double())
+        assert torch.equal(out["radii"], ref["radii"])
+        edge = _alpha_flip_pixels(s, w2c, K)
+        flips += int(edge.sum())
+        for k in ("rgb", "alpha"):
+            err = (out[k].double() - ref[k]).abs().reshape(H, W, -1).amax(-1)
+            worst = max(worst, float(err[~edge].max()))
+    assert worst <= EXACT_TOL, worst
+    assert flips <= 2, flips
 
 
 @pytest.mark.parametrize("deg", [0, 3])
