@@ -1,0 +1,256 @@
+"""Tile binning and the ``torch.autograd.Function`` around the gsplat-rule compositing kernels.
+
+``bin_tiles`` is gsplat's ``isect_tiles`` + ``isect_offset_encode`` on Warp's CPU device (depth sort,
+per-axis radius boxes, stable radix sort by (image, tile)). ``composite`` is gsplat's
+``rasterize_to_pixels`` (non-packed): its inputs are the projected tensors, so ``means2d`` is a node of
+the autograd graph whose ``.grad`` (and ``.absgrad``) gsplat's densification strategies read.
+Work is split into (image, tile) ranges pulled by a small thread pool (Warp CPU launches are
+single-threaded and release the GIL), one adjoint buffer per worker.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import warp as wp
+
+from splatbridge import NodeError
+
+from . import kernels as K
+
+_DEVICE = "cpu"
+_N_THREADS = max(1, min(int(os.environ.get("SPLATBRIDGE_RASTER_THREADS", os.cpu_count() or 1)), 64))
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+_MIN_PARALLEL_PAIRS = 20_000  # below this many listed pairs one launch beats waking a second thread
+_CHUNKS_PER_THREAD = 8  # ranges per thread, pulled dynamically: tile cost varies more than its pair count
+
+
+def set_threads(n: int) -> None:
+    """Concurrent compositing launches (default: CPU count, env SPLATBRIDGE_RASTER_THREADS)."""
+    global _N_THREADS, _POOL
+    with _POOL_LOCK:
+        _N_THREADS = max(1, int(n))
+        if _POOL is not None:
+            _POOL.shutdown(wait=True)
+            _POOL = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=_N_THREADS, thread_name_prefix="splat-gsplat")
+        return _POOL
+
+
+_NP = {torch.float32: np.float32, torch.int32: np.int32}
+
+
+def _zeros(*shape, dtype=torch.float32) -> torch.Tensor:
+    """Zeros from numpy's calloc (torch.zeros runs an OpenMP region that stalls on a busy machine)."""
+    if 0 in shape:
+        return torch.zeros(shape, dtype=dtype)
+    return torch.from_numpy(np.zeros(shape, dtype=_NP[dtype]))
+
+
+def _wp(t: torch.Tensor, dtype=None):
+    t = t.contiguous()
+    return wp.from_torch(t, dtype=dtype) if dtype is not None else wp.from_torch(t)
+
+
+@dataclass
+class Bins:
+    """Tile lists of I images: ``ids`` (M,) flat ``i·N + g`` sorted by (image, tile, depth); ``starts``/``ends``
+    (I·T,) ranges per (image, tile); ``counts`` (I·N,) tiles per Gaussian; ``keys`` (M,) image·T + tile."""
+
+    ids: torch.Tensor
+    keys: torch.Tensor
+    starts: torch.Tensor
+    ends: torch.Tensor
+    counts: torch.Tensor
+    tile: int
+    tiles_x: int
+    tiles_y: int
+
+
+def _split(n: int, parts: int) -> list[tuple[int, int]]:
+    bounds = [round(n * j / parts) for j in range(parts + 1)]
+    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def _run_ranges(fn, ranges) -> None:
+    if len(ranges) == 1:
+        fn(*ranges[0])
+        return
+    futures = [_pool().submit(fn, *r) for r in ranges[1:]]
+    fn(*ranges[0])
+    for f in futures:
+        f.result()
+
+
+@torch.no_grad()
+def bin_tiles(means2d: torch.Tensor, radii: torch.Tensor, depths: torch.Tensor, width: int, height: int,
+              tile_size: int = 16) -> Bins:
+    """means2d (I,N,2) float32, radii (I,N,2) int32, depths (I,N) float32 → ``Bins`` (gsplat tile rules)."""
+    I, N = depths.shape
+    n = I * N
+    tiles_x, tiles_y = -(-width // tile_size), -(-height // tile_size)
+    n_jobs = I * tiles_x * tiles_y
+    starts = _zeros(n_jobs, dtype=torch.int32)
+    ends = _zeros(n_jobs, dtype=torch.int32)
+    empty = torch.zeros(0, dtype=torch.int32)
+    if n == 0:
+        return Bins(empty, empty, starts, ends, _zeros(0, dtype=torch.int32), tile_size, tiles_x, tiles_y)
+    mu = _wp(means2d.reshape(n, 2).float(), wp.vec2)
+    rad = _wp(radii.reshape(n, 2).to(torch.int32))
+    counts = torch.empty(n, dtype=torch.int32)
+    ranges = _split(n, _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
+    wc = _wp(counts)
+    _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mu, rad, tile_size, tiles_x, tiles_y], [wc], device=_DEVICE),
+                ranges)
+    dkeys = torch.empty(2 * n, dtype=torch.float32)
+    order = torch.empty(2 * n, dtype=torch.int32)
+    wp.launch(K.depth_keys, n, [_wp(depths.reshape(n).float()), rad], [_wp(dkeys), _wp(order)], device=_DEVICE)
+    wp.utils.radix_sort_pairs(_wp(dkeys), _wp(order), n)
+    order_n = order[:n].numpy()
+    by_rank = counts.numpy()[order_n].astype(np.int64)
+    ends_rank = np.cumsum(by_rank)
+    total = int(ends_rank[-1])
+    if total >= 2**31 - 1 or n_jobs >= 2**31 - 1:
+        raise NodeError(f"splatbridge.gsplat.rasterization: {total} Gaussian-tile pairs exceed the int32 "
+                        "intersection buffer; render fewer cameras per call or at a lower resolution")
+    offsets = np.empty(n, dtype=np.int32)
+    offsets[order_n] = ends_rank - by_rank  # chunk of entry k starts at its depth rank
+    offsets_t = torch.from_numpy(offsets)
+    keys = torch.empty(max(2 * total, 2), dtype=torch.int32)
+    ids = torch.empty(max(2 * total, 2), dtype=torch.int32)
+    if total:
+        wk, wi, wo = _wp(keys), _wp(ids), _wp(offsets_t)
+        _run_ranges(lambda a, b: wp.launch(K.emit_tiles, b - a, [a, mu, rad, tile_size, tiles_x, tiles_y, N, wo], [wk, wi],
+                                           device=_DEVICE), ranges)
+        end_bit = max(1, int(math.ceil(math.log2(n_jobs + 1))))
+        wp.utils.radix_sort_pairs(wk, wi, total, 0, end_bit)
+        wp.launch(K.tile_ranges, total, [wk, total], [_wp(starts), _wp(ends)], device=_DEVICE)
+    return Bins(ids[:total].contiguous(), keys[:total].contiguous(), starts, ends, counts, tile_size, tiles_x,
+                tiles_y)
+
+
+def _job_chunks(bins: Bins, parts: int) -> list[tuple[int, int]]:
+    n_jobs = len(bins.starts)
+    if parts <= 1 or n_jobs < 2:
+        return [(0, n_jobs)]
+    cum = np.cumsum((bins.ends.numpy() - bins.starts.numpy()).astype(np.float64) + 8.0)
+    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, parts) / parts).tolist()
+    bounds = sorted({0, n_jobs, *[min(max(int(c), 0), n_jobs) for c in cuts]})
+    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def _run_dynamic(fn, chunks, n_workers: int) -> None:
+    """``fn(worker, a, b)`` over all chunks; workers (0 = the caller) pull the next chunk from a shared iterator."""
+    it = iter(chunks)
+    lock = threading.Lock()
+
+    def worker(j):
+        while True:
+            with lock:
+                r = next(it, None)
+            if r is None:
+                return
+            fn(j, *r)
+
+    futures = [_pool().submit(worker, j) for j in range(1, n_workers)]
+    worker(0)
+    for f in futures:
+        f.result()
+
+
+class _CompositeFn(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, means2d, conics, colors, opacities, backgrounds, bins, width, height, absgrad_target):
+        I, N = opacities.shape
+        D = colors.shape[-1]
+        P = I * height * width
+        f = torch.float32
+        inputs = [t.detach().to(f).contiguous() for t in (means2d, conics, colors, opacities)]
+        mu, q, col, op = inputs
+        has_bg = int(backgrounds is not None)
+        bg = backgrounds.detach().to(f).reshape(I, D).contiguous() if has_bg else _zeros(1, max(D, 1))
+        out_colors = torch.empty(P, D, dtype=f)
+        out_alpha = torch.empty(P, dtype=f)
+        out_T = torch.empty(P, dtype=f)
+        out_last = torch.empty(P, dtype=torch.int32)
+        done = torch.empty(P, dtype=torch.int32)
+        n_tiles = bins.tiles_x * bins.tiles_y
+        shared = [_wp(bins.starts), _wp(bins.ends), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2),
+                  _wp(q.reshape(-1, 3), wp.vec3), _wp(op.reshape(-1)), _wp(col.reshape(-1, D)), _wp(bg), _wp(done)]
+        outs = [_wp(out_colors), _wp(out_alpha), _wp(out_T), _wp(out_last)]
+
+        def run(_j, a, b):
+            wp.launch(K.composite, b - a, [a, bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg] + shared, outs,
+                      device=_DEVICE)
+
+        workers = _N_THREADS if len(bins.ids) >= _MIN_PARALLEL_PAIRS else 1
+        chunks = _job_chunks(bins, workers * _CHUNKS_PER_THREAD if workers > 1 else 1)
+        workers = min(workers, len(chunks))
+        if P:
+            _run_dynamic(run, chunks, workers)
+        ctx.bins, ctx.chunks, ctx.workers = bins, chunks, workers
+        ctx.dims = (I, N, D, width, height, has_bg)
+        ctx.absgrad_target = absgrad_target
+        ctx.bg_requires_grad = has_bg and backgrounds.requires_grad
+        ctx.save_for_backward(*inputs, bg, out_T, out_last)
+        return out_colors.reshape(I, height, width, D), out_alpha.reshape(I, height, width, 1)
+
+    @staticmethod
+    def backward(ctx, v_colors, v_alphas):
+        mu, q, col, op, bg, out_T, out_last = ctx.saved_tensors
+        I, N, D, width, height, has_bg = ctx.dims
+        bins = ctx.bins
+        P = I * height * width
+        f = torch.float32
+        v_colors = _zeros(P, D) if v_colors is None else v_colors.to(f).reshape(P, D).contiguous()
+        v_alphas = _zeros(P) if v_alphas is None else v_alphas.to(f).reshape(P).contiguous()
+        nt, n = ctx.workers, I * N
+        adj = {"means2d": _zeros(nt, n, 2), "conics": _zeros(nt, n, 3), "opacities": _zeros(nt, n),
+               "colors": _zeros(nt, n, D), "abs": _zeros(nt, n, 2)}
+        n_tiles = bins.tiles_x * bins.tiles_y
+        shared = [_wp(bins.starts), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2), _wp(q.reshape(-1, 3), wp.vec3),
+                  _wp(op.reshape(-1)), _wp(col.reshape(-1, D)), _wp(bg), _wp(out_T), _wp(out_last),
+                  _wp(v_colors), _wp(v_alphas), _wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f))]
+
+        def run(j, a, b):
+            outs = [_wp(adj["means2d"][j], wp.vec2), _wp(adj["conics"][j], wp.vec3), _wp(adj["opacities"][j]),
+                    _wp(adj["colors"][j]), _wp(adj["abs"][j], wp.vec2)]
+            wp.launch(K.composite_backward, b - a, [a, bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg] + shared,
+                      outs, device=_DEVICE)
+
+        if n and P:
+            _run_dynamic(run, ctx.chunks, nt)
+        adj = {k: torch.from_numpy(v.numpy().sum(0)) if nt > 1 else v[0] for k, v in adj.items()}
+        if ctx.absgrad_target is not None:  # gsplat: ``means2d.absgrad`` = Σ over pixels of |∂L/∂means2d|
+            target, cams, gids = ctx.absgrad_target
+            a = adj["abs"].reshape(I, N, 2)
+            target.absgrad = a if cams is None else a[cams, gids]
+        v_bg = None
+        if ctx.bg_requires_grad:
+            v_bg = (out_T.reshape(I, -1, 1) * v_colors.reshape(I, -1, D)).sum(1)
+        return (adj["means2d"].reshape(I, N, 2), adj["conics"].reshape(I, N, 3), adj["colors"].reshape(I, N, D),
+                adj["opacities"].reshape(I, N), v_bg, None, None, None, None)
+
+
+def composite(means2d, conics, colors, opacities, backgrounds, bins: Bins, width: int, height: int,
+              absgrad: bool = False, absgrad_target=None):
+    """gsplat ``rasterize_to_pixels`` (non-packed): means2d (I,N,2), conics (I,N,3), colors (I,N,D),
+    opacities (I,N), backgrounds (I,D) or None → render_colors (I,H,W,D), render_alphas (I,H,W,1).
+
+    ``absgrad``: backward sets ``.absgrad`` (I,N,2) on means2d, or on ``absgrad_target`` = (tensor, camera_ids,
+    gaussian_ids) picked from it (gsplat's packed layout; ids None: the whole (I,N,2))."""
+    target = (absgrad_target or (means2d, None, None)) if absgrad else None
+    return _CompositeFn.apply(means2d, conics, colors, opacities, backgrounds, bins, int(width), int(height), target)

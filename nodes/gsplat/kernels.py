@@ -1,0 +1,306 @@
+"""Warp kernels of the gsplat-compatible rasteriser: tile intersection and compositing with gsplat 1.5's rules.
+
+Same pipeline as ``splatbridge.nodes.render.kernels`` (depth sort, tile lists, per-tile front-to-back
+compositing visiting only each Gaussian's footprint, hand-written back-to-front adjoint), but with gsplat's
+per-pixel rules so images and gradients match ``gsplat.cuda._torch_impl``:
+
+- tiles: the axis-aligned box of the per-axis ``radii`` (gsplat ``isect_tiles``), not the ellipse;
+- a pair counts when σ = ½(a dx² + c dy²) + b dx dy >= 0 and α = min(0.999, o e^{-σ}) >= 1/255, with no 3σ
+  cut (inside the listed tiles);
+- a pixel stops (exclusive) when the next transmittance would be <= 1e-4;
+- any number D of channels (colours, depth, features), a per-image background.
+
+Images are flattened: index ``i·N + g`` for image i and Gaussian g; pixel ``(i·H + y)·W + x``. One launch
+thread per (image, tile); concurrent launches must not share adjoint buffers (Warp's CPU atomics are plain adds).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+wp.config.quiet = True
+wp.init()
+
+ALPHA_THRESHOLD = wp.constant(1.0 / 255.0)  # gsplat ALPHA_THRESHOLD
+ALPHA_MAX = wp.constant(0.999)  # gsplat's α clamp
+T_EPS = wp.constant(1.0e-4)  # gsplat: a pixel is done when next T <= 1e-4
+SPAN_SLACK = wp.constant(1.0e-3)  # relative slack of the footprint, so rounding never drops a pixel
+
+
+@wp.func
+def _tile_box(mu: wp.vec2, rx: int, ry: int, tile: int, tiles_x: int, tiles_y: int) -> wp.vec4i:
+    """gsplat ``isect_tiles``: tiles [x0, x1) × [y0, y1) of the radius box, in float32 like its kernel."""
+    tx = mu[0] / float(tile)
+    ty = mu[1] / float(tile)
+    trx = float(rx) / float(tile)
+    try_ = float(ry) / float(tile)
+    x0 = wp.clamp(int(wp.floor(tx - trx)), 0, tiles_x)
+    x1 = wp.clamp(int(wp.ceil(tx + trx)), 0, tiles_x)
+    y0 = wp.clamp(int(wp.floor(ty - try_)), 0, tiles_y)
+    y1 = wp.clamp(int(wp.ceil(ty + try_)), 0, tiles_y)
+    return wp.vec4i(x0, x1, y0, y1)
+
+
+@wp.kernel
+def count_tiles(k_begin: int, means2d: wp.array(dtype=wp.vec2), radii: wp.array2d(dtype=int), tile: int, tiles_x: int,
+                tiles_y: int, counts: wp.array(dtype=int)):
+    k = k_begin + wp.tid()
+    rx = radii[k, 0]
+    ry = radii[k, 1]
+    if rx <= 0 or ry <= 0:
+        counts[k] = 0
+        return
+    b = _tile_box(means2d[k], rx, ry, tile, tiles_x, tiles_y)
+    counts[k] = (b[1] - b[0]) * (b[3] - b[2])
+
+
+@wp.kernel
+def emit_tiles(k_begin: int, means2d: wp.array(dtype=wp.vec2), radii: wp.array2d(dtype=int), tile: int, tiles_x: int,
+               tiles_y: int, n_per_image: int, offsets: wp.array(dtype=int), keys: wp.array(dtype=int),
+               ids: wp.array(dtype=int)):
+    """(image·n_tiles + tile, flat id) for every tile of the box, at ``offsets[k]`` (laid out in depth order)."""
+    k = k_begin + wp.tid()
+    rx = radii[k, 0]
+    ry = radii[k, 1]
+    if rx <= 0 or ry <= 0:
+        return
+    b = _tile_box(means2d[k], rx, ry, tile, tiles_x, tiles_y)
+    base = (k // n_per_image) * tiles_x * tiles_y
+    j = offsets[k]
+    for y in range(b[2], b[3]):
+        for x in range(b[0], b[1]):
+            keys[j] = base + y * tiles_x + x
+            ids[j] = k
+            j += 1
+
+
+@wp.kernel
+def depth_keys(depths: wp.array(dtype=float), radii: wp.array2d(dtype=int), keys: wp.array(dtype=float),
+               values: wp.array(dtype=int)):
+    k = wp.tid()
+    keys[k] = wp.where(radii[k, 0] > 0 and radii[k, 1] > 0, depths[k], 3.0e38)
+    values[k] = k
+
+
+@wp.kernel
+def tile_ranges(keys: wp.array(dtype=int), count: int, starts: wp.array(dtype=int), ends: wp.array(dtype=int)):
+    k = wp.tid()
+    t = keys[k]
+    if k == 0:
+        starts[t] = 0
+    elif keys[k - 1] != t:
+        starts[t] = k
+        ends[keys[k - 1]] = k
+    if k == count - 1:
+        ends[t] = count
+
+
+@wp.func
+def _footprint_thr(o: float) -> float:
+    """Mahalanobis bound 2σ of α >= 1/255 (-1: the Gaussian never reaches it), with slack."""
+    if o < ALPHA_THRESHOLD:
+        return -1.0
+    thr = 2.0 * wp.log(o / ALPHA_THRESHOLD)
+    return thr * (1.0 + SPAN_SLACK) + SPAN_SLACK
+
+
+@wp.func
+def _rows_of(mu: wp.vec2, q: wp.vec3, thr: float, y0: int, y1: int) -> wp.vec2i:
+    det = q[0] * q[2] - q[1] * q[1]
+    ey = wp.sqrt(thr * q[0] / det)
+    r0 = wp.max(int(wp.ceil(mu[1] - ey - 0.5)) - 1, y0)
+    r1 = wp.min(int(wp.floor(mu[1] + ey - 0.5)) + 2, y1)
+    return wp.vec2i(r0, r1)
+
+
+@wp.func
+def _row_span(mu: wp.vec2, q: wp.vec3, thr: float, py: int, x0: int, x1: int) -> wp.vec2i:
+    dy = float(py) + 0.5 - mu[1]
+    det = q[0] * q[2] - q[1] * q[1]
+    disc = q[0] * thr - det * dy * dy
+    if disc < 0.0:
+        return wp.vec2i(x0, x0)
+    r = wp.sqrt(disc)
+    lo = (-q[1] * dy - r) / q[0]
+    hi = (-q[1] * dy + r) / q[0]
+    c0 = wp.max(int(wp.ceil(mu[0] + lo - 0.5)) - 1, x0)
+    c1 = wp.min(int(wp.floor(mu[0] + hi - 0.5)) + 2, x1)
+    return wp.vec2i(c0, c1)
+
+
+@wp.func
+def _sigma(mu: wp.vec2, q: wp.vec3, px: int, py: int) -> float:
+    dx = mu[0] - (float(px) + 0.5)
+    dy = mu[1] - (float(py) + 0.5)
+    return 0.5 * (q[0] * dx * dx + q[2] * dy * dy) + q[1] * dx * dy
+
+
+@wp.func
+def _pd(q: wp.vec3) -> bool:
+    return q[0] > 0.0 and q[0] * q[2] - q[1] * q[1] > 0.0
+
+
+@wp.kernel
+def composite(
+    job_begin: int, tile: int, n_tiles: int, tiles_x: int, width: int, height: int, n_ch: int, has_bg: int,
+    starts: wp.array(dtype=int), ends: wp.array(dtype=int), ids: wp.array(dtype=int),
+    means2d: wp.array(dtype=wp.vec2), conics: wp.array(dtype=wp.vec3), opacities: wp.array(dtype=float),
+    colors: wp.array2d(dtype=float), backgrounds: wp.array2d(dtype=float), done: wp.array(dtype=int),
+    out_colors: wp.array2d(dtype=float), out_alpha: wp.array(dtype=float), out_T: wp.array(dtype=float),
+    out_last: wp.array(dtype=int),
+):
+    """Front-to-back blending of one (image, tile); stores per pixel the final T and the end of its range."""
+    job = job_begin + wp.tid()
+    img = job // n_tiles
+    t = job - img * n_tiles
+    x0 = (t % tiles_x) * tile
+    y0 = (t // tiles_x) * tile
+    x1 = wp.min(x0 + tile, width)
+    y1 = wp.min(y0 + tile, height)
+    pbase = img * width * height
+    start = starts[job]
+    end = ends[job]
+    for py in range(y0, y1):
+        for px in range(x0, x1):
+            p = pbase + py * width + px
+            out_T[p] = 1.0
+            out_last[p] = start
+            done[p] = 0
+            for c in range(n_ch):
+                out_colors[p, c] = 0.0
+    n_pix = (x1 - x0) * (y1 - y0)
+    n_done = int(0)
+    for k in range(start, end):
+        if n_done == n_pix:
+            break
+        g = ids[k]
+        o = opacities[g]
+        q = conics[g]
+        thr = _footprint_thr(o)
+        if thr < 0.0 or not _pd(q):
+            continue
+        mu = means2d[g]
+        rows = _rows_of(mu, q, thr, y0, y1)
+        for py in range(rows[0], rows[1]):
+            span = _row_span(mu, q, thr, py, x0, x1)
+            for px in range(span[0], span[1]):
+                p = pbase + py * width + px
+                if done[p] != 0:
+                    continue
+                sigma = _sigma(mu, q, px, py)
+                alpha = wp.min(ALPHA_MAX, o * wp.exp(-sigma))
+                if sigma < 0.0 or alpha < ALPHA_THRESHOLD:
+                    continue
+                T = out_T[p]
+                next_T = T * (1.0 - alpha)
+                if next_T <= T_EPS:
+                    done[p] = 1
+                    n_done += 1
+                    continue
+                w = alpha * T
+                for c in range(n_ch):
+                    out_colors[p, c] = out_colors[p, c] + w * colors[g, c]
+                out_T[p] = next_T
+                out_last[p] = k + 1
+    for py in range(y0, y1):
+        for px in range(x0, x1):
+            p = pbase + py * width + px
+            T = out_T[p]
+            out_alpha[p] = 1.0 - T
+            if has_bg != 0:
+                for c in range(n_ch):
+                    out_colors[p, c] = out_colors[p, c] + T * backgrounds[img, c]
+
+
+@wp.kernel
+def composite_backward(
+    job_begin: int, tile: int, n_tiles: int, tiles_x: int, width: int, height: int, n_ch: int, has_bg: int,
+    starts: wp.array(dtype=int), ids: wp.array(dtype=int),
+    means2d: wp.array(dtype=wp.vec2), conics: wp.array(dtype=wp.vec3), opacities: wp.array(dtype=float),
+    colors: wp.array2d(dtype=float), backgrounds: wp.array2d(dtype=float),
+    out_T: wp.array(dtype=float), out_last: wp.array(dtype=int),
+    v_colors_px: wp.array2d(dtype=float), v_alpha_px: wp.array(dtype=float),
+    run_T: wp.array(dtype=float), run_S: wp.array(dtype=float),
+    adj_means2d: wp.array(dtype=wp.vec2), adj_conics: wp.array(dtype=wp.vec3), adj_opacities: wp.array(dtype=float),
+    adj_colors: wp.array2d(dtype=float), adj_abs: wp.array(dtype=wp.vec2),
+):
+    """Back-to-front adjoint of ``composite`` for one (image, tile); T_i recovered as T_{i+1} / (1 - α_i).
+
+    Per pixel L = Σ α_i T_i f_i + T_N g_T, f_i = v_c·c_i, g_T = v_c·bg - ∂L/∂alpha; the running suffix
+    S = Σ_{j>i} α_j T_j f_j + T_N g_T gives ∂L/∂α_i = T_i f_i - S / (1 - α_i). ``adj_abs`` sums |∂L/∂mean2d|
+    per pixel, elementwise (gsplat's absgrad).
+    """
+    job = job_begin + wp.tid()
+    img = job // n_tiles
+    t = job - img * n_tiles
+    x0 = (t % tiles_x) * tile
+    y0 = (t // tiles_x) * tile
+    x1 = wp.min(x0 + tile, width)
+    y1 = wp.min(y0 + tile, height)
+    pbase = img * width * height
+    start = starts[job]
+    last_max = start
+    for py in range(y0, y1):
+        for px in range(x0, x1):
+            p = pbase + py * width + px
+            T = out_T[p]
+            g_T = -v_alpha_px[p]
+            if has_bg != 0:
+                for c in range(n_ch):
+                    g_T += v_colors_px[p, c] * backgrounds[img, c]
+            run_T[p] = T
+            run_S[p] = T * g_T
+            last_max = wp.max(last_max, out_last[p])
+    for kk in range(last_max - start):
+        k = last_max - 1 - kk
+        g = ids[k]
+        o = opacities[g]
+        q = conics[g]
+        thr = _footprint_thr(o)
+        if thr < 0.0 or not _pd(q):
+            continue
+        mu = means2d[g]
+        a_mu = wp.vec2(0.0)
+        a_abs = wp.vec2(0.0)
+        a_q = wp.vec3(0.0)
+        a_o = float(0.0)
+        touched = int(0)
+        rows = _rows_of(mu, q, thr, y0, y1)
+        for py in range(rows[0], rows[1]):
+            span = _row_span(mu, q, thr, py, x0, x1)
+            for px in range(span[0], span[1]):
+                p = pbase + py * width + px
+                if k >= out_last[p]:
+                    continue
+                dx = mu[0] - (float(px) + 0.5)
+                dy = mu[1] - (float(py) + 0.5)
+                sigma = 0.5 * (q[0] * dx * dx + q[2] * dy * dy) + q[1] * dx * dy
+                G = wp.exp(-sigma)
+                alpha = wp.min(ALPHA_MAX, o * G)
+                if sigma < 0.0 or alpha < ALPHA_THRESHOLD:
+                    continue
+                touched = 1
+                one_minus = 1.0 - alpha
+                T = run_T[p] / one_minus
+                w = alpha * T
+                f = float(0.0)
+                for c in range(n_ch):
+                    vc = v_colors_px[p, c]
+                    f += vc * colors[g, c]
+                    adj_colors[g, c] = adj_colors[g, c] + w * vc
+                S = run_S[p]
+                v_a = T * f - S / one_minus
+                run_S[p] = S + w * f
+                run_T[p] = T
+                if o * G <= ALPHA_MAX:
+                    a_o += v_a * G
+                    v_s = -o * G * v_a
+                    a_q += wp.vec3(0.5 * v_s * dx * dx, v_s * dx * dy, 0.5 * v_s * dy * dy)
+                    v_mu = wp.vec2(v_s * (q[0] * dx + q[1] * dy), v_s * (q[1] * dx + q[2] * dy))
+                    a_mu += v_mu
+                    a_abs += wp.vec2(wp.abs(v_mu[0]), wp.abs(v_mu[1]))
+        if touched != 0:
+            adj_means2d[g] += a_mu
+            adj_abs[g] += a_abs
+            adj_conics[g] += a_q
+            adj_opacities[g] += a_o
