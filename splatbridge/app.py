@@ -58,7 +58,7 @@ def _job(cfg) -> dict:
         graph = validate(data, get_registry(), source, lines)
         result = run_graph(graph, cache=Cache(settings.get("cache_dir")), run_dir=run_dir,
                            workers=int(settings.get("workers", 2)), on_event=None if quiet else _console_events(),
-                           force=bool(settings.get("force")))
+                           force=bool(settings.get("force")), keep_going=bool(settings.get("keep_going")))
     except SplatbridgeError as exc:
         if settings.get("debug"):
             import traceback
@@ -74,6 +74,12 @@ def _job(cfg) -> dict:
         sys.stdout.write(json.dumps(record, default=str) + "\n")
     elif not quiet:
         _print_summary(result, run_dir)
+    if result.failed:  # --keep-going: every other node ran; the run still failed
+        for name, err in result.failed.items():
+            _print_error(SplatbridgeError(err))
+        sys.stderr.write(f"{len(result.failed)} node(s) failed ({', '.join(result.failed)}); "
+                         f"{len(result.skipped)} downstream node(s) skipped; run record: {run_dir / 'run.json'}\n")
+        raise SystemExit(1)
     return record
 
 
@@ -118,7 +124,6 @@ def _console_events():
         elif kind == "node_failed":
             if ev["node"] in tasks:
                 progress.update(tasks[ev["node"]], status="[red]failed[/]")
-            progress.stop()
         elif kind == "run_end":
             progress.stop()
 
@@ -134,8 +139,11 @@ def _print_summary(result, run_dir: Path) -> None:
 
     console = Console(stderr=True)
     hits = len(result.hits)
+    bad = len(result.failed) + len(result.skipped)
     console.print(f"[bold]{result.graph.name}[/]: {len(result.records)} nodes, {hits} cached, "
-                  f"{len(result.records) - hits} ran, {result.seconds:.2f} s")
+                  f"{len(result.records) - hits - bad} ran"
+                  + (f", [red]{len(result.failed)} failed, {len(result.skipped)} skipped[/]" if bad else "")
+                  + f", {result.seconds:.2f} s")
     for name in result.graph.outputs:
         d = run_dir / "outputs" / name
         if d.exists():

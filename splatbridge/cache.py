@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib.metadata
 import importlib.util
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
-import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ from . import atomic
 from .artifacts import ARTIFACT_TYPES, Artifact, digest_files
 from .errors import CacheError
 
-SCHEME = 1
+SCHEME = 2  # 2: dependency versions from the closure's imports ("dependencies"), not only `requires`
 
 
 def default_root() -> Path:
@@ -45,10 +46,43 @@ def canonical_json(obj) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False).encode()
 
 
-_src_cache: dict[str, tuple[float, int, str, list[str]]] = {}
-# CPython 3.11's ast.parse is not safe to call from two threads at once ("AST constructor recursion
-# depth mismatch"); nodes run on a thread pool, so source hashing is serialised.
-_src_lock = threading.Lock()
+# ----------------------------------------------------------------------------------------------
+# code identity: the project modules a node's module imports (transitively) and the versions of the
+# third-party distributions they import
+
+
+# a source line carrying this comment may import by a computed name (the engine's plugin loader,
+# ``errors.require`` whose callers' literal names are followed instead)
+DYNAMIC_IMPORT_OK = "# cache-key: dynamic import"
+
+
+@dataclass(frozen=True)
+class _Source:
+    digest: str  # sha256 of the file's bytes
+    imports: tuple[str, ...]  # absolute module names, lazy and literal dynamic imports included
+    problems: tuple[str, ...]  # dynamic imports the hasher cannot follow
+    dynamic: tuple[str, ...]  # "path:line:module" of each literal dynamic import (checked to resolve)
+
+
+@dataclass(frozen=True)
+class CodeIdentity:
+    """What a node runs: ``hash`` over ``modules`` (project module -> sha256 of its source) and
+    ``dependencies`` (distribution -> version, from the third-party imports of those modules and what
+    those distributions require, transitively)."""
+
+    hash: str
+    modules: dict
+    dependencies: dict
+    third_party: tuple[str, ...]  # top-level import names outside the project (stdlib excluded)
+
+
+_src_cache: dict[str, tuple[float, int, _Source]] = {}
+_closure_cache: dict[tuple, tuple[tuple, CodeIdentity]] = {}
+
+
+def _read_source(path: str) -> bytes:
+    """The bytes of a module's file (one place, so tests can simulate an edit)."""
+    return Path(path).read_bytes()
 
 
 def _module_file(name: str) -> str | None:
@@ -63,58 +97,236 @@ def _module_file(name: str) -> str | None:
     return f if f and f.endswith(".py") else None
 
 
-def _imports_of(name: str, path: str) -> tuple[str, list[str]]:
-    """(sha256 of the source, absolute names of every module it imports, lazy imports included)."""
+def _resolve(name: str, level: int, pkg: str) -> str:
+    if not level:
+        return name
+    parts = pkg.split(".")
+    parent = ".".join(parts[: len(parts) - level + 1])
+    return f"{parent}.{name}" if name else parent
+
+
+def _call_name(func: ast.expr) -> str | None:
+    if isinstance(func, ast.Name):
+        return func.id
+    if isinstance(func, ast.Attribute):
+        return func.attr
+    return None
+
+
+def _literal(node: ast.expr | None) -> str | None:
+    return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
+
+
+def _dynamic_import(call: ast.Call, pkg: str, where: str, lines: list[str]) -> tuple[list[str], list[str]]:
+    """(modules, problems) of an ``importlib.import_module`` / ``__import__`` / ``require`` call."""
+    fn = _call_name(call.func)
+    if fn not in ("import_module", "__import__", "require") or not call.args:
+        return [], []
+    if fn == "require" and not (isinstance(call.func, ast.Name) or
+                                (isinstance(call.func, ast.Attribute) and _call_name(call.func.value) == "errors")):
+        return [], []
+    line = lines[call.lineno - 1] if call.lineno <= len(lines) else ""
+    name = _literal(call.args[0])
+    if name is None:
+        if DYNAMIC_IMPORT_OK in line:
+            return [], []
+        return [], [f"{where}:{call.lineno}: {fn}({ast.unparse(call.args[0])}) imports a module by a computed name, "
+                    f"which the cache key cannot follow; import it by name (or mark the line '{DYNAMIC_IMPORT_OK}: "
+                    f"<why>' where its callers pass literal names)"]
+    level = 0
+    if fn == "__import__":
+        lv = next((k.value for k in call.keywords if k.arg == "level"), call.args[4] if len(call.args) > 4 else None)
+        level = lv.value if isinstance(lv, ast.Constant) and isinstance(lv.value, int) else 0
+        fromlist = next((k.value for k in call.keywords if k.arg == "fromlist"),
+                        call.args[3] if len(call.args) > 3 else None)
+        extra = [e.value for e in getattr(fromlist, "elts", []) if isinstance(e, ast.Constant) and isinstance(e.value, str)]
+    else:
+        extra = []
+        if name.startswith("."):
+            level = len(name) - len(name.lstrip("."))
+            name = name[level:]
+            anchor = _literal(call.args[1]) if len(call.args) > 1 else _literal(
+                next((k.value for k in call.keywords if k.arg == "package"), None))
+            if anchor:
+                pkg = anchor
+    base = _resolve(name, level, pkg)
+    return [base] + [f"{base}.{e}" for e in extra], []
+
+
+def _imports_of(name: str, path: str) -> _Source:
+    """A module's source digest, the absolute names of every module it imports (lazy imports and literal
+    ``importlib.import_module`` / ``__import__`` names included) and the imports it cannot follow."""
     st = os.stat(path)
     hit = _src_cache.get(path)
-    if hit and hit[0] == st.st_mtime and hit[1] == st.st_size:
-        return hit[2], hit[3]
-    src = Path(path).read_bytes()
+    if hit and hit[0] == st.st_mtime_ns and hit[1] == st.st_size:
+        return hit[2]
+    src = _read_source(path)
     pkg = name if path.endswith("__init__.py") else name.rpartition(".")[0]
     out: list[str] = []
+    problems: list[str] = []
+    dynamic: list[str] = []
+    lines = src.decode("utf-8", "replace").splitlines()
     for n in ast.walk(ast.parse(src)):
         if isinstance(n, ast.Import):
             out += [a.name for a in n.names]
         elif isinstance(n, ast.ImportFrom):
-            base = n.module or ""
-            if n.level:
-                parts = pkg.split(".")
-                parent = ".".join(parts[: len(parts) - n.level + 1])
-                base = f"{parent}.{base}" if base else parent
+            base = _resolve(n.module or "", n.level, pkg)
             out.append(base)
             out += [f"{base}.{a.name}" for a in n.names]  # `from pkg import submodule`
-    digest = hashlib.sha256(src).hexdigest()
-    _src_cache[path] = (st.st_mtime, st.st_size, digest, out)
-    return digest, out
+        elif isinstance(n, ast.Call):
+            mods, probs = _dynamic_import(n, pkg, path, lines)
+            out += mods
+            problems += probs
+            if mods:
+                dynamic.append(f"{path}:{n.lineno}:{mods[0]}")
+    res = _Source(hashlib.sha256(src).hexdigest(), tuple(out), tuple(problems), tuple(dynamic))
+    _src_cache[path] = (st.st_mtime_ns, st.st_size, res)
+    return res
 
 
-def source_hash(module: str, local_roots: tuple[str, ...]) -> tuple[str, dict[str, str]]:
-    """Hash of a module's source and of every project-local module it imports, transitively.
+def _find(name: str):
+    try:
+        return importlib.util.find_spec(name)
+    except (ImportError, ValueError, AttributeError):
+        return None
 
-    local_roots: top-level package names counted as project-local (``splatbridge`` plus the plugin's own).
-    Returns (hash, {module: sha256 of its source}) — the detail lets `explain` say which module changed.
+
+def code_identity(module: str, local_roots: tuple[str, ...]) -> CodeIdentity:
+    """The code a node in ``module`` runs: the module's source and every project-local module it imports,
+    transitively (local_roots: top-level package names counted as project-local, ``splatbridge`` plus a
+    plugin's own), and the versions of the third-party distributions those modules import.
+
+    Raises CacheError when a module in the closure imports by a name the hasher cannot follow.
+    Memoised per process; a changed file (mtime or size) is seen on the next call.
     """
-    with _src_lock:
-        return _source_hash_locked(module, local_roots)
-
-
-def _source_hash_locked(module: str, local_roots: tuple[str, ...]) -> tuple[str, dict[str, str]]:
+    memo_key = (module, local_roots)
+    hit = _closure_cache.get(memo_key)
+    if hit is not None and all(_stat_sig(p) == sig for p, sig in hit[0]):
+        return hit[1]
     seen: dict[str, str] = {}
+    files: list[tuple[str, tuple]] = []
+    third: set[str] = set()
+    problems: list[str] = []
     todo = [module]
     while todo:
         name = todo.pop()
-        if name in seen or name.split(".")[0] not in local_roots:
+        top = name.split(".")[0]
+        if name in seen:
+            continue
+        if top not in local_roots:
+            if top and top != "__future__" and top not in sys.stdlib_module_names:
+                third.add(top)
             continue
         path = _module_file(name)
         if path is None:
             continue
-        digest, imports = _imports_of(name, path)
-        seen[name] = digest
-        todo.extend(i for i in imports if i not in seen)
+        src = _imports_of(name, path)
+        seen[name] = src.digest
+        files.append((path, _stat_sig(path)))
+        problems += src.problems
+        for d in src.dynamic:
+            where, _, target = d.rpartition(":")
+            if target.split(".")[0] in local_roots and _module_file(target) is None:
+                problems.append(f"{where}: dynamic import of '{target}' does not resolve to a project module")
+        todo.extend(i for i in src.imports if i not in seen)
+    if problems:
+        raise CacheError("the cache key cannot cover the code of module '" + module + "':\n  "
+                         + "\n  ".join(dict.fromkeys(problems)))
+    deps = dependency_versions(frozenset(third))
     h = hashlib.sha256()
     for name in sorted(seen):
         h.update(f"{name}={seen[name]}\n".encode())
-    return h.hexdigest(), dict(sorted(seen.items()))
+    ident = CodeIdentity(h.hexdigest(), dict(sorted(seen.items())), deps, tuple(sorted(third)))
+    _closure_cache[memo_key] = (tuple(files), ident)
+    return ident
+
+
+def _stat_sig(path: str) -> tuple:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return (None,)
+    return (st.st_mtime_ns, st.st_size)
+
+
+def source_hash(module: str, local_roots: tuple[str, ...]) -> tuple[str, dict[str, str]]:
+    """(hash, {module: sha256 of its source}) of ``code_identity`` (kept for callers of the old API)."""
+    ident = code_identity(module, local_roots)
+    return ident.hash, ident.modules
+
+
+# -- third-party distributions
+
+_dist_memo: dict[frozenset, dict[str, str]] = {}
+_pkg_dists: dict[str, list[str]] | None = None
+
+
+def reset_dependency_memo() -> None:
+    """Forget the distribution versions read so far (after installing or upgrading in this process)."""
+    global _pkg_dists
+    _dist_memo.clear()
+    _closure_cache.clear()
+    _pkg_dists = None
+    importlib.invalidate_caches()
+
+
+def _norm(dist: str) -> str:
+    return re.sub(r"[-_.]+", "-", dist).lower()
+
+
+def dependency_versions(top_names: frozenset[str]) -> dict[str, str]:
+    """{distribution: version} for the distributions providing ``top_names`` (import names) and every
+    distribution they require (``Requires-Dist`` without extras, markers evaluated), transitively: so
+    the native libraries a wrapper loads (OCP under build123d) are covered. An import name that no
+    distribution provides is recorded as ``import:<name>`` = ``absent`` or ``no distribution``."""
+    hit = _dist_memo.get(top_names)
+    if hit is not None:
+        return hit
+    global _pkg_dists
+    if _pkg_dists is None:
+        _pkg_dists = importlib.metadata.packages_distributions()
+    out: dict[str, str] = {}
+    todo: list[str] = []
+    for t in sorted(top_names):
+        dists = _pkg_dists.get(t)
+        if dists:
+            todo += dists
+        else:
+            out[f"import:{t}"] = "no distribution" if _find(t) is not None else "absent"
+    done: set[str] = set()
+    while todo:
+        d = _norm(todo.pop())
+        if d in done:
+            continue
+        done.add(d)
+        try:
+            dist = importlib.metadata.distribution(d)
+        except importlib.metadata.PackageNotFoundError:
+            continue  # an unmet optional requirement is not loaded
+        out[d] = dist.version
+        todo += _requirements(dist)
+    res = dict(sorted(out.items()))
+    _dist_memo[top_names] = res
+    return res
+
+
+def _requirements(dist) -> list[str]:
+    from packaging.requirements import InvalidRequirement, Requirement
+
+    names = []
+    for r in dist.requires or []:
+        try:
+            req = Requirement(r)
+        except InvalidRequirement:
+            continue
+        if req.marker is not None:
+            try:
+                if not req.marker.evaluate({"extra": ""}):
+                    continue
+            except Exception:  # an unknown marker variable: keep the requirement (over-invalidate, never stale)
+                pass
+        names.append(req.name)
+    return names
 
 
 def file_digest(path: str | Path) -> str:
@@ -131,7 +343,8 @@ def file_digest(path: str | Path) -> str:
 
 
 def key_material(spec, params: dict, input_digests: dict[str, str | None], distribution_version: str,
-                 code_hash: str, requirement_versions: dict[str, str]) -> dict:
+                 code_hash: str, dependency_versions: dict[str, str]) -> dict:
+    """Everything a cache key covers (docs/cache.md "What a key covers")."""
     files = {k: file_digest(params[k]) for k in spec.file_params if params.get(k)}
     return {
         "files": files,
@@ -140,7 +353,7 @@ def key_material(spec, params: dict, input_digests: dict[str, str | None], distr
         "version": spec.version,
         "code": code_hash,
         "distribution": f"{spec.distribution}=={distribution_version}",
-        "requires": requirement_versions,
+        "dependencies": dependency_versions,
         "params": params,
         "inputs": input_digests,
     }
@@ -173,6 +386,54 @@ class Manifest:
         return self.__dict__.copy()
 
     @property
+    def verify(self, quarantine: bool = True) -> dict:
+        """Re-hash every blob and check every manifest against its blobs.
+
+        A blob whose content does not match its name, and every entry whose manifest is unreadable or
+        references a missing or corrupt blob, is moved under ``<root>/quarantine/`` (kept for
+        inspection, never served again). Returns {blobs, entries, corrupt_blobs: [sha], broken_entries:
+        [{key, op, reason}], quarantine: path}.
+        """
+        qdir = self.root / "quarantine"
+        bad_blobs: list[str] = []
+        for p in sorted(self.blobs.iterdir()):
+            if not p.is_file() or p.name.endswith(".tmp") or p.name.startswith("."):
+                continue
+            if _sha256_file(p) != p.name:
+                bad_blobs.append(p.name)
+        n_blobs = sum(1 for p in self.blobs.iterdir() if p.is_file())
+        broken: list[dict] = []
+        n_entries = 0
+        bad = set(bad_blobs)
+        for p in sorted(self.keys.glob("*.json")):
+            n_entries += 1
+            key = p.stem
+            try:
+                m = Manifest(**json.loads(p.read_bytes()))
+            except (json.JSONDecodeError, TypeError, UnicodeDecodeError) as exc:
+                broken.append({"key": key, "op": "?", "reason": f"unreadable manifest ({type(exc).__name__})"})
+                continue
+            for name, sha in sorted(m.files.items()):
+                blob = self.blobs / sha
+                if sha in bad:
+                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' is corrupt ({sha[:12]})"})
+                    break
+                if not blob.is_file():
+                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' is missing ({sha[:12]})"})
+                    break
+                if blob.stat().st_size != m.sizes.get(name, -1):
+                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' has the wrong size"})
+                    break
+        if quarantine and (bad_blobs or broken):
+            (qdir / "blobs").mkdir(parents=True, exist_ok=True)
+            (qdir / "keys").mkdir(parents=True, exist_ok=True)
+            for sha in bad_blobs:
+                _move(self.blobs / sha, qdir / "blobs" / sha)
+            for e in broken:
+                _move(self.keys / f"{e['key']}.json", qdir / "keys" / f"{e['key']}.json")
+        return {"blobs": n_blobs, "entries": n_entries, "corrupt_blobs": bad_blobs, "broken_entries": broken,
+                "quarantine": str(qdir)}
+
     def size(self) -> int:
         return sum(self.sizes.values())
 
@@ -353,6 +614,13 @@ class Cache:
             if now - p.stat().st_mtime > 60:
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
         return {"removed_entries": removed, "freed_bytes": freed, "size": self.size()}
+
+
+def _move(src: Path, dst: Path) -> None:
+    try:
+        os.replace(src, dst)
+    except FileNotFoundError:
+        pass
 
 
 def _sha256_file(path: Path) -> str:

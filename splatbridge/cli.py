@@ -18,7 +18,8 @@ EPILOG = """examples:
   splatbridge explain bridge                           why each node would re-run
   splatbridge nodes --verbose                          ops, plugins and plugin errors
   splatbridge describe sample.poisson_disk             inputs, params and output of one op
-  splatbridge cache info | cache gc --max-size 5GB
+  splatbridge cache info | cache gc --max-size 5GB | cache verify
+  splatbridge run bridge --keep-going                  a failed node stops only its downstream nodes
   splatbridge recommend --from mesh --to 3dgs --goal geometry
   splatbridge diagnose splats.ply --reference part.ply
 """
@@ -38,6 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("-m", "--multirun", action="store_true", help="sweep comma-separated override values")
     r.add_argument("--json", action="store_true", help="print the run record as JSON on stdout")
     r.add_argument("--force", action="store_true", help="re-run every node, ignoring cached results")
+    r.add_argument("-k", "--keep-going", action="store_true",
+                   help="when a node fails, still run every node not downstream of it (exit status 1)")
     r.add_argument("--cache-dir", help="cache root (default $SPLATBRIDGE_CACHE or ~/.cache/splatbridge)")
     r.add_argument("--workers", type=int, help="independent nodes run in parallel (default 2)")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -65,7 +68,8 @@ def _parser() -> argparse.ArgumentParser:
     cg = csub.add_parser("gc", help="drop least-recently-used entries, orphan blobs and stale temp files")
     cg.add_argument("--max-size", help="e.g. 500MB, 5GB")
     cg.add_argument("--older-than-days", type=float)
-    for sp in (ci, cg, csub.choices["ls"]):
+    cv = csub.add_parser("verify", help="re-hash every blob; quarantine corrupt entries (exit 1 if any)")
+    for sp in (ci, cg, cv, csub.choices["ls"]):
         sp.add_argument("--cache-dir")
 
     rc = sub.add_parser("recommend", help="recommend a conversion pipeline from the methods database")
@@ -160,7 +164,7 @@ def _cmd_describe(op: str) -> None:
     print(f"output: {s.output.__name__}")
 
 
-def _cmd_cache(args) -> None:
+def _cmd_cache(args) -> int:
     from .cache import Cache
 
     cache = Cache(getattr(args, "cache_dir", None))
@@ -181,8 +185,20 @@ def _cmd_cache(args) -> None:
                        args.older_than_days * 86400 if args.older_than_days else None)
         print(f"removed {res['removed_entries']} entries, freed {res['freed_bytes'] / 1e6:.2f} MB, "
               f"now {res['size'] / 1e6:.2f} MB")
+    elif args.cache_cmd == "verify":
+        res = cache.verify()
+        for sha in res["corrupt_blobs"]:
+            print(f"corrupt blob  {sha[:16]}  (content does not match its digest)")
+        for e in res["broken_entries"]:
+            print(f"broken entry  {e['key'][:16]}  {e['op']:<28} {e['reason']}")
+        n_bad = len(res["corrupt_blobs"]) + len(res["broken_entries"])
+        print(f"checked {res['blobs']} blobs and {res['entries']} entries: "
+              + (f"{len(res['corrupt_blobs'])} corrupt blob(s), {len(res['broken_entries'])} broken entr(y/ies) "
+                 f"moved to {res['quarantine']}" if n_bad else "all intact"))
+        return 1 if n_bad else 0
     else:
-        raise SplatbridgeError("cache needs an action: ls, info or gc")
+        raise SplatbridgeError("cache needs an action: ls, info, gc or verify")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -218,7 +234,8 @@ def _dispatch(args, debug: bool) -> int:
     if args.cmd == "run":
         from .app import launch
 
-        settings = {"json": args.json or None, "force": args.force or None, "cache_dir": args.cache_dir,
+        settings = {"json": args.json or None, "force": args.force or None, "keep_going": args.keep_going or None,
+                    "cache_dir": args.cache_dir,
                     "workers": args.workers, "quiet": args.quiet or args.json or None, "debug": debug or None}
         try:
             launch(args.graph, args.overrides, multirun=args.multirun, settings=settings)
@@ -258,8 +275,7 @@ def _dispatch(args, debug: bool) -> int:
             print(f"{name:<28} {desc}")
         return 0
     if args.cmd == "cache":
-        _cmd_cache(args)
-        return 0
+        return _cmd_cache(args)
     if args.cmd == "recommend":
         from .registry import get_registry
 

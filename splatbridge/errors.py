@@ -57,6 +57,6 @@ def require(module: str, feature: str, extra: str | None = None):
     import importlib
 
     try:
-        return importlib.import_module(module)
+        return importlib.import_module(module)  # cache-key: dynamic import; callers' literal names are followed
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise MissingDependencyError(module.split(".")[0], feature, extra) from exc

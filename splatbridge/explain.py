@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from .cache import Cache, key_of
 from .graph import Graph
-from .runner import node_material
+from .runner import code_identity_of, node_material
 
 
 def explain(graph: Graph, cache: Cache) -> list[dict]:
     """Rows {node, op, status: hit|miss|depends, reasons: [...]}, in run order, without running anything."""
     last = cache.last_graph_run(graph.name)
+    idents = {}
     digests: dict[str, str | None] = {}
     rows = []
     for name in graph.order:
@@ -18,7 +19,9 @@ def explain(graph: Graph, cache: Cache) -> list[dict]:
         ins = {inp: digests.get(src) for inp, src in b.inputs.items()}
         for i in b.spec.inputs:
             ins.setdefault(i.name, None)
-        material, modules = node_material(b, ins)
+        if b.spec.op not in idents:
+            idents[b.spec.op] = code_identity_of(b.spec)
+        material, modules = node_material(b, ins, idents[b.spec.op])
         reasons: list[str] = []
         if unknown:
             status = "depends"
@@ -59,6 +62,12 @@ def _diff(prev: dict, material: dict, modules: dict[str, str]) -> list[str]:
             out.append(f"input '{k}' changed")
     if old.get("distribution") != material["distribution"]:
         out.append(f"distribution changed: {old.get('distribution')} -> {material['distribution']}")
-    if old.get("requires") != material["requires"]:
-        out.append(f"dependency versions changed: {old.get('requires')} -> {material['requires']}")
+    a, b = old.get("dependencies", {}), material.get("dependencies", {})
+    changed = [f"{d} {a.get(d, 'absent')} -> {b.get(d, 'absent')}" for d in sorted(set(a) | set(b)) if a.get(d) != b.get(d)]
+    if changed:
+        out.append("dependency versions changed: " + ", ".join(changed))
+    if old.get("threads") != material.get("threads"):
+        out.append(f"thread counts changed: {old.get('threads')} -> {material.get('threads')}")
+    if old.get("scheme") != material.get("scheme"):
+        out.append(f"cache key scheme changed: {old.get('scheme')} -> {material.get('scheme')}")
     return out or ["entry missing from the cache (evicted by gc or corrupt)"]

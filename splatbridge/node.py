@@ -48,7 +48,9 @@ class NodeSpec:
     params_model: type[pydantic.BaseModel]
     output: type[Artifact]
     description: str
-    requires: tuple[str, ...] = ()  # third-party distributions whose versions enter the cache key
+    requires: tuple[str, ...] = ()  # extra distributions whose versions enter the key (imports are found anyway)
+    resources: dict[str, int] = field(default_factory=dict)  # runner-held units while the node runs
+    thread_safe: bool = True  # False: never two calls of this op at once
     always_run: bool = False  # side effects outside the cache (exports to a user path): never a cache hit
     distribution: str | None = None  # filled by the registry
     module: str = ""
@@ -58,6 +60,13 @@ class NodeSpec:
     def file_params(self) -> list[str]:
         return [n for n, f in self.params_model.model_fields.items()
                 if any(isinstance(m, _InputFileMarker) for m in f.metadata)]
+
+    def needs(self) -> dict[str, int]:
+        """Resources the runner reserves while this op runs (``op:<op>`` for thread_safe=False)."""
+        need = dict(self.resources)
+        if not self.thread_safe:
+            need[f"op:{self.op}"] = 1
+        return need
 
     @property
     def input_names(self) -> list[str]:
@@ -119,11 +128,17 @@ def _artifact_type(annotation, where: str) -> tuple[type[Artifact], bool]:
 
 
 def node(op: str, *, version: str = "1", requires: tuple[str, ...] | list[str] = (), description: str | None = None,
-         always_run: bool = False):
+         always_run: bool = False, resources: dict[str, int] | None = None, thread_safe: bool = True):
     """Declare a graph operation named ``op`` (namespaced: ``sample.poisson_disk``, ``myorg.sampler``).
 
     version: bump by hand when behaviour changes (the node's source hash is in the cache key too).
-    requires: third-party distributions whose version should enter the cache key (e.g. "pymeshlab").
+    requires: optional; distributions whose version should enter the cache key beyond those found
+        automatically (the distributions of every third-party module the node's code imports, and what
+        they require). For a library loaded without an import statement (a plugin found at run time).
+    resources: units of named resources the node holds while it runs, e.g. ``{"pymeshlab": 1}`` for a
+        library that is not thread-safe; the runner never runs nodes whose needs exceed a resource's
+        capacity (1 unless ``run_graph(resources=...)`` says otherwise) at the same time.
+    thread_safe: False when two calls of this op must never overlap (its own resource ``op:<op>``).
     always_run: for ops whose point is a side effect (writing a file the user named): run every time,
         so a deleted export is rewritten; the result is still stored, so downstream nodes can hit.
     """
@@ -157,8 +172,12 @@ def node(op: str, *, version: str = "1", requires: tuple[str, ...] | list[str] =
             f"{fn.__name__}_params", __config__=pydantic.ConfigDict(extra="forbid", arbitrary_types_allowed=True), **fields
         )
         doc = description or (inspect.getdoc(fn) or "").split("\n\n")[0].replace("\n", " ")
+        res = dict(resources or {})
+        bad = [k for k, v in res.items() if not isinstance(k, str) or not isinstance(v, int) or v < 1]
+        if bad:
+            raise PluginError(f"{where}: resources must map names to positive integer units, got {resources!r}")
         spec = NodeSpec(op, str(version), fn, inputs, model, out, doc, tuple(requires), always_run=always_run,
-                        module=fn.__module__)
+                        module=fn.__module__, resources=res, thread_safe=bool(thread_safe))
         fn.__splatbridge__ = spec
         DECLARED.append(spec)
         return fn

@@ -79,7 +79,7 @@ class Registry:
         self.plugins.append(info)
         start = len(DECLARED)
         try:
-            mod = importlib.import_module(module)
+            mod = importlib.import_module(module)  # cache-key: dynamic import; the plugin loader, not node code
         except Exception as exc:  # one broken plugin must not break the others
             info.error = f"{type(exc).__name__}: {exc}"
             return info

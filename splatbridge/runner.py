@@ -1,8 +1,11 @@
 """Runner: executes a validated graph — cache lookups, parallel independent nodes, events, run record.
 
-Each node's key is computed from its op, version, code hash, params and its inputs' digests, so a hit
-needs no upstream artifact at all (a fully cached run loads nothing). A node that fails stops the run
-cleanly: nodes already finished stay cached, running ones finish, and the error names the node.
+Each node's key is computed from its op, version, code identity (sources and dependency versions),
+params and its inputs' digests, on the scheduling thread before the node is dispatched, so a hit needs
+no upstream artifact at all (a fully cached run loads nothing). A node that fails stops the run cleanly:
+nodes already finished stay cached, running ones finish, and the error names the node; with
+``keep_going`` every node not downstream of a failure still runs. Nodes declaring ``resources`` or
+``thread_safe=False`` are never dispatched beyond a resource's capacity.
 """
 
 from __future__ import annotations
@@ -10,9 +13,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import tempfile
 import threading
 import time
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +25,7 @@ from typing import Callable
 
 from . import __version__, atomic
 from .artifacts import Artifact
-from .cache import Cache, Manifest, key_material, key_of, source_hash
+from .cache import Cache, CodeIdentity, Manifest, _norm, code_identity, key_material, key_of
 from .errors import CacheError, NodeError, SplatbridgeError
 from .graph import BoundNode, Graph
 from .node import _reset_progress_sink, _set_progress_sink
@@ -67,6 +72,15 @@ class RunResult:
     @property
     def misses(self) -> list[str]:
         return [n for n, r in self.records.items() if not r.hit and r.status == "ok"]
+
+    @property
+    def failed(self) -> dict[str, str]:
+        """node -> error, for nodes that failed (not those skipped because of them)."""
+        return {n: r.error or "" for n, r in self.records.items() if r.status == "failed"}
+
+    @property
+    def skipped(self) -> list[str]:
+        return [n for n, r in self.records.items() if r.status == "skipped"]
 
     def record(self) -> dict:
         return {
@@ -119,18 +133,48 @@ class _RssSampler:
 
 def code_hash(spec) -> tuple[str, dict[str, str]]:
     """Hash of the node's module and every project-local module it imports, with per-module detail."""
-    return source_hash(spec.module, ("splatbridge", spec.module.split(".")[0]))
+    ident = code_identity_of(spec)
+    return ident.hash, ident.modules
 
 
-def node_material(b: BoundNode, input_digests: dict[str, str | None]) -> tuple[dict, dict[str, str]]:
+def code_identity_of(spec) -> CodeIdentity:
+    return code_identity(spec.module, ("splatbridge", spec.module.split(".")[0]))
+
+
+def torch_threads() -> int:
+    """torch's intra-op thread count during a run (``SPLATBRIDGE_TORCH_THREADS``, default 1).
+
+    Every torch op in the shipped nodes is small glue around Warp kernels; more OpenMP threads only
+    contend with Warp's (measured on 2 cores: a 60-step fit 31.8 s with torch's default, 3.2 s with one).
+    torch float reductions can depend on it, so it enters the key of every node whose code imports torch.
+    """
+    try:
+        return max(1, int(os.environ.get("SPLATBRIDGE_TORCH_THREADS", "1")))
+    except ValueError:
+        raise SplatbridgeError("SPLATBRIDGE_TORCH_THREADS must be a positive integer, got "
+                               f"{os.environ.get('SPLATBRIDGE_TORCH_THREADS')!r}") from None
+
+
+def _threads_in_key(ident: CodeIdentity) -> dict[str, int]:
+    return {"torch": torch_threads()} if "torch" in ident.dependencies else {}
+
+
+def node_material(b: BoundNode, input_digests: dict[str, str | None],
+                  ident: CodeIdentity | None = None) -> tuple[dict, dict[str, str]]:
     """(key material, per-module code hashes) for a bound node given its inputs' digests."""
     spec = b.spec
+    ident = ident or code_identity_of(spec)
     dist = spec.distribution or BUILTIN_DIST
-    reqs = {r: dist_version(r) for r in spec.requires}
-    code, modules = code_hash(spec)
+    deps = dict(ident.dependencies)
+    for r in spec.requires:  # declared extras (found automatically when imported)
+        deps.setdefault(_norm(r), dist_version(r))
     material = key_material(spec, b.params, input_digests,
-                            dist_version(dist) if dist != BUILTIN_DIST else __version__, code, reqs)
-    return material, modules
+                            dist_version(dist) if dist != BUILTIN_DIST else __version__, ident.hash,
+                            dict(sorted(deps.items())))
+    threads = _threads_in_key(ident)
+    if threads:
+        material["threads"] = threads
+    return material, ident.modules
 
 
 def _short(a: Artifact | None) -> str:
@@ -142,11 +186,54 @@ def _short(a: Artifact | None) -> str:
         return type(a).__name__
 
 
+@contextmanager
+def _process_settings():
+    """Process-wide library state a run needs, set here on the calling (main) thread before any node is
+    dispatched and restored after: torch's intra-op thread count. Nodes never set process state."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(torch_threads())
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+class _Resources:
+    """Counting semaphores over named resources, used by the scheduling thread only (no locking)."""
+
+    def __init__(self, capacity: dict[str, int] | None):
+        self.capacity = dict(capacity or {})
+        self.used: dict[str, int] = {}
+
+    def fits(self, need: dict[str, int]) -> bool:
+        return all(self.used.get(k, 0) + v <= max(self.capacity.get(k, 1), v) for k, v in need.items())
+
+    def take(self, need: dict[str, int]) -> None:
+        for k, v in need.items():
+            self.used[k] = self.used.get(k, 0) + v
+
+    def give(self, need: dict[str, int]) -> None:
+        for k, v in need.items():
+            self.used[k] -= v
+
+
 def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path | None = None, workers: int = 2,
-              on_event: EventHook | None = None, force: bool | list[str] = False) -> RunResult:
+              on_event: EventHook | None = None, force: bool | list[str] = False, keep_going: bool = False,
+              resources: dict[str, int] | None = None) -> RunResult:
     """Run every node needed for graph.outputs; write outputs + run.json to run_dir if given.
 
     force: True re-runs every node, or a list of node names to re-run (their results are re-stored).
+    keep_going: when a node fails, still run every node not downstream of it (``make -k``); the result
+        then holds the failed and skipped records (``RunResult.failed``) instead of raising.
+    resources: capacity per resource name (default 1 each); a node's ``resources`` / ``thread_safe=False``
+        needs are reserved while it runs, so nodes that cannot share a library never overlap.
+
+    Keys (source hashing included) are computed on this thread before a node is dispatched; worker
+    threads only look up, compute and store.
     """
     cache = cache or Cache()
     emit = on_event or (lambda **kw: None)
@@ -154,27 +241,48 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
     records: dict[str, NodeRecord] = {}
     manifests: dict[str, Manifest] = {}
     artifacts: dict[str, Artifact] = {}
-    sampler = _RssSampler()
     lock = threading.Lock()
     forced = set(graph.order) if force is True else set(force or [])
     materials: dict[str, dict] = {}
+    pool_size = max(1, workers)
     emit(kind="run_start", graph=graph.name, nodes=list(graph.order))
 
-    def execute(name: str) -> None:
+    # code identity of every op, on this thread, before anything runs
+    idents: dict[str, CodeIdentity] = {}
+    ident_errors: dict[str, SplatbridgeError] = {}
+    for name in graph.order:
+        b = graph.nodes[name]
+        try:
+            idents[name] = code_identity_of(b.spec)
+        except SplatbridgeError as exc:
+            ident_errors[name] = NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op)
+    if ident_errors and not keep_going:
+        raise next(iter(ident_errors.values()))
+
+    def failed_record(name: str, status: str, error: str | None, key: str = "") -> NodeRecord:
+        b = graph.nodes[name]
+        return NodeRecord(b.spec.op, key, False, 0.0, 0.0, dict(b.inputs), b.params, b.spec.output.__name__, "",
+                          status, error)
+
+    def material_of(name: str) -> tuple[str, dict]:
         b = graph.nodes[name]
         digests = {inp: manifests[src].digest for inp, src in b.inputs.items()}
         for i in b.spec.inputs:
             digests.setdefault(i.name, None)
-        material, modules = node_material(b, digests)
+        material, modules = node_material(b, digests, idents[name])
         key = key_of(material)
-        with lock:
-            materials[name] = {"material": material, "modules": modules}
+        materials[name] = {"material": material, "modules": modules}
+        return key, material
+
+    def execute(name: str, key: str, material: dict, sampler: _RssSampler):
+        b = graph.nodes[name]
         start = time.perf_counter()
         sampler.begin(name)
         emit(kind="node_start", node=name, op=b.spec.op, key=key)
         rerun = name in forced or b.spec.always_run
         m = None if rerun else cache.lookup(key)
         hit = m is not None
+        out = None
         if m is None:
             with cache.lock(key):
                 m = None if rerun else cache.lookup(key)  # another worker may have made it meanwhile
@@ -205,55 +313,86 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
                         m = cache.store(key, out, b.spec.op, material, time.perf_counter() - start)
                     except CacheError as exc:
                         raise NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op) from exc
-                    with lock:
-                        artifacts[name] = out
         secs = time.perf_counter() - start
         rec = NodeRecord(b.spec.op, key, hit, round(secs, 4), sampler.end(name), dict(b.inputs), b.params,
                          b.spec.output.__name__, m.digest)
-        with lock:
-            manifests[name] = m
-            records[name] = rec
         emit(kind="node_end", node=name, op=b.spec.op, hit=hit, seconds=secs)
+        return rec, m, out
 
     pending = list(graph.order)
-    running: dict[Future, str] = {}
+    running: dict[Future, tuple[str, str, dict]] = {}
     failure: BaseException | None = None
+    blocked: dict[str, str] = {}  # node -> the failed node upstream of it
+    res = _Resources(resources)
+
+    def fail(name: str, exc: BaseException, key: str = "") -> None:
+        nonlocal failure
+        failure = failure or exc
+        records[name] = failed_record(name, "failed", str(exc), key)
+        emit(kind="node_failed", node=name, error=str(exc))
+
+    for name, exc in ident_errors.items():
+        pending.remove(name)
+        fail(name, exc)
+    sampler = _RssSampler()
     try:
-        with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="sb-node") as pool:
+        with _process_settings(), ThreadPoolExecutor(max_workers=pool_size, thread_name_prefix="sb-node") as pool:
             while pending or running:
-                if failure is None:
-                    ready = [n for n in pending if all(s in manifests for s in graph.upstream(n))]
-                    for n in ready[: max(1, workers) - len(running)]:
+                if failure is None or keep_going:
+                    for n in list(pending):
+                        ups = graph.upstream(n)
+                        bad = next((u for u in ups if u in records and records[u].status != "ok"), None)
+                        if bad is not None:
+                            pending.remove(n)
+                            blocked[n] = blocked.get(bad, bad)
+                            records[n] = failed_record(n, "skipped", f"upstream node '{blocked[n]}' failed")
+                            continue
+                        if len(running) >= pool_size or not all(u in manifests for u in ups):
+                            continue
+                        need = graph.nodes[n].spec.needs()
+                        if not res.fits(need):
+                            continue
+                        try:
+                            key, material = material_of(n)
+                        except SplatbridgeError as exc:
+                            pending.remove(n)
+                            fail(n, NodeError(f"node '{n}' ({graph.nodes[n].spec.op}): {exc}", node=n,
+                                              op=graph.nodes[n].spec.op))
+                            continue
                         pending.remove(n)
-                        running[pool.submit(execute, n)] = n
+                        res.take(need)
+                        running[pool.submit(execute, n, key, material, sampler)] = (n, key, need)
                 if not running:
                     break
                 done, _ = wait(list(running), return_when=FIRST_COMPLETED)
                 for f in done:
-                    n = running.pop(f)
+                    n, key, need = running.pop(f)
+                    res.give(need)
                     exc = f.exception()
-                    if exc is not None and failure is None:
-                        failure = exc
-                        records[n] = NodeRecord(graph.nodes[n].spec.op, "", False, 0.0, 0.0, graph.nodes[n].inputs,
-                                                graph.nodes[n].params, graph.nodes[n].spec.output.__name__, "",
-                                                "failed", str(exc))
-                        emit(kind="node_failed", node=n, error=str(exc))
+                    if exc is not None:
+                        fail(n, exc, key)
+                        continue
+                    rec, m, out = f.result()
+                    with lock:
+                        manifests[n] = m
+                        records[n] = rec
+                        if out is not None:
+                            artifacts[n] = out
     finally:
         sampler.close()
+    for n in pending:
+        records[n] = failed_record(n, "skipped", "not run: the run stopped at the first failure "
+                                                 "(--keep-going runs every node not downstream of it)")
+    records = {n: records[n] for n in graph.order if n in records}
     result = RunResult(graph, records, manifests, Path(run_dir) if run_dir else None, time.perf_counter() - t0,
                        artifacts, cache)
     if run_dir is not None:
         write_run_dir(result, Path(run_dir))
-    if failure is not None:
-        for n in pending:
-            b = graph.nodes[n]
-            records[n] = NodeRecord(b.spec.op, "", False, 0.0, 0.0, b.inputs, b.params, b.spec.output.__name__, "",
-                                    "skipped")
-        if run_dir is not None:
-            _write_json_atomic(Path(run_dir) / "run.json", result.record())
-        raise failure
     cache.save_graph_run(graph.name, materials)
-    emit(kind="run_end", graph=graph.name, seconds=result.seconds, hits=len(result.hits), misses=len(result.misses))
+    if failure is not None and not keep_going:
+        raise failure
+    emit(kind="run_end", graph=graph.name, seconds=result.seconds, hits=len(result.hits), misses=len(result.misses),
+         failed=len(result.failed))
     return result
 
 

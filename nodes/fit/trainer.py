@@ -6,10 +6,12 @@ Gaussians only (one op, one output) and, when given ``checkpoint_dir``, writes t
 ``history.json`` next to the checkpoints. Held-out quality as a graph value comes from
 ``render.gaussians`` + ``evaluate.images(test_every=k)``, which use the same split rule.
 
-Determinism: one seed drives ``torch.manual_seed`` (no torch op here draws from it, but the rasteriser
-might), a numpy ``Generator`` for the view order, and a torch ``Generator`` for split sampling;
-``torch.use_deterministic_algorithms`` is on and torch runs single-threaded for the duration of the fit
-(``TORCH_THREADS``; the rasteriser has its own threads).
+Determinism: one seed drives per-call generators only, a numpy ``Generator`` for the view order and a
+torch ``Generator`` for split sampling; the global RNGs and torch's process-wide settings are never
+touched here. Under the engine the runner sets torch's intra-op thread count on the main thread before
+any node runs (``SPLATBRIDGE_TORCH_THREADS``, default 1; it enters the cache key of every node that
+imports torch). The rasteriser is the Warp one (``render.autograd``), imported by name so its source is
+in this node's cache key; there is no fallback to the dense reference.
 """
 
 from __future__ import annotations
@@ -32,13 +34,7 @@ from . import losses
 from .attraction import MeshDistance
 from .density import DensityConfig, densify, prune
 from .model import SplatModel
-
-
-# torch intra-op threads during the fit. Every torch op in the loop is tiny (an SSIM blur, Adam on N rows);
-# extra OpenMP threads only contend with the rasteriser's Warp threads. Measured on the 2-core machine
-# under load: 60 steps in 31.8 s with torch's default threads, 3.2 s with one. One thread also makes
-# the torch side independent of the machine's core count.
-TORCH_THREADS = 1
+from ..render.autograd import rasterize as _warp_rasterize
 
 
 def held_out_mask(n_views: int, test_every: int) -> np.ndarray:
@@ -46,19 +42,6 @@ def held_out_mask(n_views: int, test_every: int) -> np.ndarray:
     rule); all False when ``test_every`` is 0."""
     idx = np.arange(n_views)
     return (idx % test_every == 0) if test_every > 0 else np.zeros(n_views, bool)
-
-
-def _rasterizer():
-    """The Warp rasteriser when it imports, else the dense torch reference (same contract)."""
-    errors = []
-    for module, name in (("splatbridge.nodes.render.autograd", "rasterize"),
-                         ("splatbridge.nodes.render.reference", "rasterize_dense")):
-        try:
-            mod = __import__(module, fromlist=[name])
-            return getattr(mod, name)
-        except (ImportError, AttributeError) as exc:
-            errors.append(f"{module}.{name}: {exc}")
-    raise NodeError("fit.gaussians: no rasteriser is importable (" + "; ".join(errors) + ")", op="fit.gaussians")
 
 
 @dataclass
@@ -157,20 +140,10 @@ def fit_gaussians(gaussians: Gaussians, cameras: Cameras, target: RenderSet, mes
     """
     cfg = cfg or FitConfig()
     _check_inputs(gaussians, cameras, target, mesh, cfg)
-    rasterize = rasterize or _rasterizer()
-    deterministic = torch.are_deterministic_algorithms_enabled()
-    threads = torch.get_num_threads()
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    torch.set_num_threads(TORCH_THREADS)
-    try:
-        return _fit(gaussians, cameras, target, mesh, cfg, rasterize)
-    finally:
-        torch.use_deterministic_algorithms(deterministic)
-        torch.set_num_threads(threads)
+    return _fit(gaussians, cameras, target, mesh, cfg, rasterize or _warp_rasterize)
 
 
 def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResult:
-    torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     C, H, W = target.rgb.shape[:3]

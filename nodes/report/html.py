@@ -244,20 +244,24 @@ def run_section_html(run_record: dict) -> str:
     _validate_record(run_record)
     nodes = run_record["nodes"]
     hits = sum(1 for i in nodes.values() if i.get("hit"))
+    failed = [n for n, i in nodes.items() if i.get("status") == "failed"]
     total = sum(float(i.get("seconds") or 0.0) for i in nodes.values())
     rows = ""
     for n, i in nodes.items():
-        cls = "hit" if i.get("hit") else "miss"
+        status = i.get("status", "ok")
+        cls = status if status in ("failed", "skipped") else ("hit" if i.get("hit") else "miss")
         rss = i.get("peak_rss_mb")
+        cell = cls if cls not in ("failed", "skipped") else f"{cls}: {html.escape(str(i.get('error') or ''))}"
         rows += (f'<tr class="{cls}"><td>{html.escape(n)}</td><td>{html.escape(str(i.get("op")))}</td>'
-                 f'<td>{cls}</td><td class="num">{float(i.get("seconds") or 0.0):.3f}</td>'
+                 f'<td>{cell}</td><td class="num">{float(i.get("seconds") or 0.0):.3f}</td>'
                  f'<td class="num">{"" if rss is None else f"{float(rss):.0f}"}</td>'
                  f'<td>{html.escape(str(i.get("output_type", "")))}</td><td><code>{html.escape(str(i.get("key", ""))[:12])}</code></td></tr>')
     table = ('<table class="run" data-table="run"><tr><th>node</th><th>op</th><th>cache</th><th>seconds</th>'
              f"<th>peak RSS (MB)</th><th>output</th><th>key</th></tr>{rows}</table>")
     head = (f'<h2 id="run">Run: {html.escape(str(run_record.get("graph", "?")))}</h2>'
             f'<p>{len(nodes)} node(s), {hits} cache hit(s), {len(nodes) - hits} miss(es), {total:.2f} s of node time. '
-            f'Run dir: <code>{html.escape(str(run_record.get("run_dir", "")))}</code></p>')
+            + (f'<strong class="failed">{len(failed)} failed: {html.escape(", ".join(failed))}.</strong> ' if failed else "")
+            + f'Run dir: <code>{html.escape(str(run_record.get("run_dir", "")))}</code></p>')
     return f"{RUN_BEGIN}<section class=\"run\">{head}{graph_svg(nodes)}{table}</section>{RUN_END}"
 
 
