@@ -241,16 +241,15 @@ def _label_color(label):
     return None
 
 
-def read_step_assembly(path):
-    """Read a STEP file into a CadModel: one part per leaf product (nested assemblies flattened in
-    order, placements composed); labels from product names (``part_N`` where unnamed, made unique),
-    colours from the product or component (grey where none)."""
+def read_step_parts(path) -> tuple[str, list, list[str], list[list[float]]]:
+    """(name, parts, labels, colours) of a STEP file: one part per leaf product (nested assemblies
+    flattened in order, placements composed); labels from product names (``part_N`` where unnamed, made
+    unique), colours from the product or component (grey where none). ``splatbridge.artifacts.cad.
+    read_step_assembly`` makes the CadModel of them (this module imports no artifact type)."""
     from OCP.collections import Sequence_TDF_Label
     from OCP.TDF import TDF_Label
     from OCP.TopLoc import TopLoc_Location
     from OCP.XCAFDoc import XCAFDoc_DocumentTool, XCAFDoc_ShapeTool
-
-    from .artifacts import CadModel
 
     path = Path(path)
     doc = _read_doc(path)
@@ -292,11 +291,7 @@ def read_step_assembly(path):
             labels[i] = f"{lb}_{seen[lb]}"
         else:
             seen[lb] = 1
-    model = CadModel([_wrap(p) for p in parts], labels, colors, name=name or path.stem)
-    shapes = [p.wrapped.Located(p.wrapped.Location()) for p in model.parts]  # value copies of the handles
-    model._step_source = {"bytes": path.read_bytes(), "parts": list(model.parts), "shapes": shapes, "labels": list(labels),
-                          "colors": [list(c) for c in colors], "name": model.name}
-    return model
+    return name or path.stem, [_wrap(p) for p in parts], labels, colors
 
 
 def _wrap(shape):

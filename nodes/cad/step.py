@@ -11,7 +11,8 @@ import numpy as np
 
 from splatbridge import InputError, InputPath, NodeError, node
 from splatbridge.artifacts import CadModel
-from splatbridge.cad_io import read_step_assembly, write_step_assembly
+from splatbridge.artifacts.cad import read_step_assembly
+from splatbridge.cad_io import write_step_assembly
 
 COLOR_TOL = 1e-5  # STEP stores colours as reals; OCP reads them back in float32
 

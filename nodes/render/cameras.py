@@ -19,7 +19,7 @@ from pydantic import Field
 
 from splatbridge import InputError, InputPath, NodeError, node
 from splatbridge.artifacts import Cameras, Mesh, Metrics
-from splatbridge.camera_io import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
+from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
 
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))  # azimuth step of the Fibonacci sphere (rad)
 DEGENERATE_UP = 1e-9  # |forward x up| below this: view direction parallel to up, use the frame's e1 instead

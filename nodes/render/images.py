@@ -30,7 +30,8 @@ from pydantic import Field
 
 from splatbridge import InputError, NodeError, node, progress
 from splatbridge.artifacts import Cameras, Metrics, RenderSet
-from splatbridge.camera_io import rigid_inverse, write_colmap_text, write_transforms_json
+from splatbridge.artifacts.cameras import write_colmap_text, write_transforms_json
+from splatbridge.artifacts.frames import rigid_inverse
 
 ALPHA_EPS = 1e-6  # alpha below this counts as empty when un-premultiplying colour
 BACKGROUND_TOL = 1.0 / 512  # empty pixels agreeing within half an 8-bit step share one background

@@ -154,7 +154,7 @@ def _cameras(n=3):
 
 @pytest.mark.parametrize("kind", ALL)
 def test_transforms_json_damaged(tmp_path, kind):
-    from splatbridge.camera_io import write_transforms_json
+    from splatbridge.artifacts.cameras import write_transforms_json
 
     good = tmp_path / "transforms.json"
     write_transforms_json(_cameras(), good)
@@ -179,7 +179,7 @@ def test_transforms_json_wrong_content(tmp_path, doc):
 @pytest.mark.parametrize("which", ["cameras.txt", "images.txt"])
 @pytest.mark.parametrize("kind", ["empty", "trunc_half", "flip", "random", "png"])
 def test_colmap_text_damaged(tmp_path, which, kind):
-    from splatbridge.camera_io import write_colmap_text
+    from splatbridge.artifacts.cameras import write_colmap_text
 
     folder = tmp_path / "sparse" / "0"
     folder.mkdir(parents=True)

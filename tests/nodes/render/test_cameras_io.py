@@ -10,9 +10,8 @@ from scipy.spatial.transform import Rotation
 
 from splatbridge import InputError
 from splatbridge.artifacts import Cameras
-from splatbridge.camera_io import (
-    read_colmap_text, read_transforms_json, rotmat_to_quat_wxyz, write_colmap_text, write_transforms_json,
-)
+from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
+from splatbridge.artifacts.frames import rotmat_to_quat_wxyz
 from splatbridge.nodes.render.cameras import load, save
 
 # a round trip inverts one rigid transform (or converts R -> q -> R) in float64: a few ulp of the largest

@@ -1,4 +1,5 @@
-"""Camera file formats: NeRF-synthetic / nerfstudio ``transforms.json`` and COLMAP text models.
+"""The Cameras artifact (pinhole, w2c OpenCV) and its file formats: NeRF-synthetic / nerfstudio
+``transforms.json`` and COLMAP text models. Frame and axis conventions are in ``frames``.
 
 Conventions (docs/conventions.md): ``Cameras.w2c`` is world->camera with OpenCV axes (x right, y down,
 z forward); ``transforms.json`` stores per frame ``transform_matrix`` = camera->world with OpenGL axes
@@ -18,79 +19,102 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import ClassVar
 
 import numpy as np
 
-from .atomic import write_text as _atomic_write_text
-from .errors import InputError
+from .. import atomic
+from ..errors import InputError
+from .artifact import Artifact, _check_finite, read_json
+from .frames import FRAMES, GL_FROM_CV, quat_wxyz_to_rotmat, rigid_inverse, rotmat_to_quat_wxyz
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .artifacts import Cameras
-
-GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])  # flips y and z: OpenCV <-> OpenGL camera axes (its own inverse)
 RIGID_TOL = 1e-5   # max |RᵀR - I| and |last row - [0 0 0 1]| accepted in a file (6-digit writers stay inside)
 QUAT_TOL = 1e-4    # max | |q| - 1 | accepted in COLMAP images.txt before normalising (text written at %.6g)
 MAX_PROBLEMS = 12  # problems listed in one error message
 # COLMAP camera models whose extra parameters are distortion: accepted only when all of them are 0
 _COLMAP_MODELS = {"SIMPLE_PINHOLE": 3, "PINHOLE": 4, "SIMPLE_RADIAL": 4, "RADIAL": 5, "OPENCV": 8, "FULL_OPENCV": 12}
 _DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "p1", "p2")
-_FRAMES = ("z_up", "y_up")
+
+
+@dataclass(eq=False)
+class Cameras(Artifact):
+    """Pinhole cameras.
+
+    w2c : (C, 4, 4) float64 world-to-camera, OpenCV axes (x right, y down, z forward)
+    fx, fy, cx, cy : (C,) float64 pixels; pixel centres at +0.5
+    width, height : int (shared by all cameras)
+    names : per-camera image names (``r_000.png`` ...)
+    """
+
+    kind: ClassVar[str] = "cameras"
+    w2c: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+    width: int
+    height: int
+    names: list[str] | None = None
+    frame: str = "z_up"
+
+    def __post_init__(self):
+        self.w2c = np.ascontiguousarray(self.w2c, np.float64).reshape(-1, 4, 4)
+        C = len(self.w2c)
+        for k in ("fx", "fy", "cx", "cy"):
+            setattr(self, k, np.broadcast_to(np.asarray(getattr(self, k), np.float64), (C,)).copy())
+        self.width, self.height = int(self.width), int(self.height)
+        if self.names is None:
+            self.names = [f"r_{i:03d}.png" for i in range(C)]
+        if len(self.names) != C:
+            raise InputError(f"Cameras: {len(self.names)} names for {C} cameras")
+        _check_finite("w2c", self.w2c, "Cameras")
+        if self.width <= 0 or self.height <= 0:
+            raise InputError(f"Cameras: width and height must be > 0, got {self.width}x{self.height}")
+
+    def __len__(self):
+        return len(self.w2c)
+
+    @property
+    def c2w(self) -> np.ndarray:
+        return np.linalg.inv(self.w2c)
+
+    @property
+    def c2w_gl(self) -> np.ndarray:
+        """camera-to-world with OpenGL camera axes (x right, y up, z backward), as in transforms.json."""
+        return self.c2w @ GL_FROM_CV
+
+    def K(self, i: int) -> np.ndarray:
+        return np.array([[self.fx[i], 0, self.cx[i]], [0, self.fy[i], self.cy[i]], [0, 0, 1.0]])
+
+    def subset(self, idx) -> "Cameras":
+        idx = np.asarray(idx, dtype=int)
+        return Cameras(self.w2c[idx], self.fx[idx], self.fy[idx], self.cx[idx], self.cy[idx], self.width,
+                       self.height, [self.names[i] for i in idx], self.frame)
+
+    def summary(self) -> str:
+        return f"Cameras(C={len(self)}, {self.width}x{self.height})"
+
+    def save(self, directory: Path) -> list[str]:
+        directory = Path(directory)
+        write_transforms_json(self, directory / "transforms.json")
+        (directory / "sparse").mkdir(exist_ok=True)
+        write_colmap_text(self, directory / "sparse")
+        return ["transforms.json", "sparse/cameras.txt", "sparse/images.txt", "sparse/points3D.txt"]
+
+    @classmethod
+    def load(cls, directory: Path) -> "Cameras":
+        return read_transforms_json(Path(directory) / "transforms.json")
 
 
 # --------------------------------------------------------------------------------------------------
-# small math helpers (float64, exact where they can be)
-
-
-def rigid_inverse(m: np.ndarray) -> np.ndarray:
-    """Inverse of rigid 4x4 transforms (..., 4, 4): [Rᵀ, -Rᵀt]; the rotation part is exact (a transpose)."""
-    m = np.asarray(m, np.float64)
-    out = np.zeros_like(m)
-    rt = np.swapaxes(m[..., :3, :3], -1, -2)
-    out[..., :3, :3] = rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, m[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def rotmat_to_quat_wxyz(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) with w >= 0 of a 3x3 rotation matrix (Shepperd's stable branch choice)."""
-    r = np.asarray(r, np.float64)
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    diag = (tr, r[0, 0], r[1, 1], r[2, 2])
-    k = int(np.argmax(diag))
-    if k == 0:
-        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
-        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s])
-    elif k == 1:
-        s = 2.0 * math.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 0.0))
-        q = np.array([(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s])
-    elif k == 2:
-        s = 2.0 * math.sqrt(max(1.0 - r[0, 0] + r[1, 1] - r[2, 2], 0.0))
-        q = np.array([(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s])
-    else:
-        s = 2.0 * math.sqrt(max(1.0 - r[0, 0] - r[1, 1] + r[2, 2], 0.0))
-        q = np.array([(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s])
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
-
-
-def quat_wxyz_to_rotmat(q: np.ndarray) -> np.ndarray:
-    """3x3 rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+# helpers of the file formats
 
 
 def _num(x) -> str:
     """repr precision: the shortest decimal that reads back to the same float64."""
     return repr(float(x))
-
-
 
 
 def _raise(path, problems: list[str]) -> None:
@@ -118,7 +142,7 @@ def _check_rigid(m: np.ndarray, where: str, problems: list[str]) -> bool:
     return True
 
 
-def _intrinsics_uniform(cams: "Cameras") -> bool:
+def _intrinsics_uniform(cams: Cameras) -> bool:
     return all(np.all(getattr(cams, k) == getattr(cams, k)[0]) for k in ("fx", "fy", "cx", "cy"))
 
 
@@ -126,7 +150,7 @@ def _intrinsics_uniform(cams: "Cameras") -> bool:
 # transforms.json
 
 
-def write_transforms_json(cams: "Cameras", path, *, image_dir: str = "images", extra: dict | None = None) -> None:
+def write_transforms_json(cams: Cameras, path, *, image_dir: str = "images", extra: dict | None = None) -> None:
     """Write ``cams`` as a nerfstudio / NeRF-synthetic ``transforms.json`` (c2w, OpenGL axes).
 
     Shared intrinsics go top level (``fl_x fl_y cx cy w h camera_angle_x camera_angle_y``, camera_model
@@ -158,7 +182,7 @@ def write_transforms_json(cams: "Cameras", path, *, image_dir: str = "images", e
         frames.append(fr)
     doc["frames"] = frames
     # json writes floats with repr precision: the file holds exactly the float64 values above
-    _atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
+    atomic.write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
 def _image_size(path: Path, file_path: str) -> tuple[int, int] | None:
@@ -176,7 +200,7 @@ def _image_size(path: Path, file_path: str) -> tuple[int, int] | None:
     return None
 
 
-def read_transforms_json(path, *, frame: str | None = None) -> "Cameras":
+def read_transforms_json(path, *, frame: str | None = None) -> Cameras:
     """Read a NeRF-synthetic or nerfstudio ``transforms.json`` into Cameras (w2c, OpenCV axes).
 
     Intrinsics: per-frame ``fl_x fl_y cx cy w h`` override top-level ones; without focal lengths
@@ -186,8 +210,6 @@ def read_transforms_json(path, *, frame: str | None = None) -> "Cameras":
     frame: up axis of the world (``z_up``/``y_up``); default the file's ``frame`` key, else ``z_up``.
     Image names are the ``file_path`` base names (``.png`` added where the path has no extension).
     """
-    from .artifacts import Cameras, read_json
-
     path = Path(path)
     if path.is_dir():
         path = path / "transforms.json"
@@ -280,8 +302,8 @@ def read_transforms_json(path, *, frame: str | None = None) -> "Cameras":
     if len(set(sizes)) > 1:
         problems.append(f"all frames must share one image size, got {sorted(set(sizes))}")
     fr_name = frame if frame is not None else doc.get("frame", "z_up")
-    if fr_name not in _FRAMES:
-        problems.append(f"field 'frame' must be one of {_FRAMES}, got {fr_name!r}")
+    if fr_name not in FRAMES:
+        problems.append(f"field 'frame' must be one of {FRAMES}, got {fr_name!r}")
     _raise(path, problems)
     k = np.array(intr)
     w, h = sizes[0]
@@ -292,7 +314,7 @@ def read_transforms_json(path, *, frame: str | None = None) -> "Cameras":
 # COLMAP text
 
 
-def write_colmap_text(cams: "Cameras", folder, *, points: np.ndarray | None = None,
+def write_colmap_text(cams: Cameras, folder, *, points: np.ndarray | None = None,
                       colors: np.ndarray | None = None) -> list[str]:
     """Write COLMAP ``cameras.txt`` (PINHOLE, one camera per distinct intrinsics), ``images.txt``
     (w2c as QW QX QY QZ TX TY TZ, OpenCV axes) and ``points3D.txt`` into ``folder``.
@@ -316,7 +338,7 @@ def write_colmap_text(cams: "Cameras", folder, *, points: np.ndarray | None = No
              f"# Number of cameras: {len(cam_ids)}"]
     for key, cid in cam_ids.items():
         lines.append(f"{cid} PINHOLE {int(cams.width)} {int(cams.height)} " + " ".join(_num(v) for v in key))
-    _atomic_write_text(folder / "cameras.txt", "\n".join(lines) + "\n")
+    atomic.write_text(folder / "cameras.txt", "\n".join(lines) + "\n")
 
     lines = ["# Image list with two lines of data per image:",
              "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
@@ -327,7 +349,7 @@ def write_colmap_text(cams: "Cameras", folder, *, points: np.ndarray | None = No
         t = cams.w2c[i, :3, 3]
         lines.append(f"{i + 1} " + " ".join(_num(v) for v in (*q, *t)) + f" {per_image[i]} {cams.names[i]}")
         lines.append("")  # POINTS2D line (no observations)
-    _atomic_write_text(folder / "images.txt", "\n".join(lines) + "\n")
+    atomic.write_text(folder / "images.txt", "\n".join(lines) + "\n")
 
     pts = np.zeros((0, 3)) if points is None else np.asarray(points, np.float64).reshape(-1, 3)
     cols = np.full((len(pts), 3), 128, np.uint8) if colors is None else np.asarray(colors, np.uint8).reshape(-1, 3)
@@ -336,7 +358,7 @@ def write_colmap_text(cams: "Cameras", folder, *, points: np.ndarray | None = No
              f"# Number of points: {len(pts)}, mean track length: 0"]
     for j, (p, c) in enumerate(zip(pts, cols)):
         lines.append(f"{j + 1} {_num(p[0])} {_num(p[1])} {_num(p[2])} {int(c[0])} {int(c[1])} {int(c[2])} 0.0")
-    _atomic_write_text(folder / "points3D.txt", "\n".join(lines) + "\n")
+    atomic.write_text(folder / "points3D.txt", "\n".join(lines) + "\n")
     return ["cameras.txt", "images.txt", "points3D.txt"]
 
 
@@ -364,18 +386,16 @@ def _floats(tokens: list[str], where: str, problems: list[str]) -> list[float] |
     return vals
 
 
-def read_colmap_text(folder, *, frame: str = "z_up") -> "Cameras":
+def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
     """Read COLMAP ``cameras.txt`` + ``images.txt`` from ``folder`` into Cameras (images in file order).
 
     Accepts PINHOLE and SIMPLE_PINHOLE, and SIMPLE_RADIAL / RADIAL / OPENCV / FULL_OPENCV only when all
     distortion parameters are 0. Quaternions must be unit within QUAT_TOL (then normalised).
     frame: the world's up axis (COLMAP does not record it).
     """
-    from .artifacts import Cameras
-
     folder = Path(folder)
-    if frame not in _FRAMES:
-        raise InputError(f"{folder}: frame must be one of {_FRAMES}, got {frame!r}")
+    if frame not in FRAMES:
+        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
     cpath, ipath = folder / "cameras.txt", folder / "images.txt"
     problems: list[str] = []
     cams: dict[int, tuple[int, int, list[float]]] = {}
@@ -457,7 +477,7 @@ def read_colmap_text(folder, *, frame: str = "z_up") -> "Cameras":
             problems.append(f"{where}: CAMERA_ID {cid} is not in {cpath.name}")
             continue
         m = np.eye(4)
-        m[:3, :3] = quat_wxyz_to_rotmat(q / nq)
+        m[:3, :3] = quat_wxyz_to_rotmat(q / nq, normalize=False)
         m[:3, 3] = v[4:7]
         w2cs.append(m)
         w, h, k = cams[cid]
@@ -474,5 +494,4 @@ def read_colmap_text(folder, *, frame: str = "z_up") -> "Cameras":
     return Cameras(np.stack(w2cs), k[:, 0], k[:, 1], k[:, 2], k[:, 3], w, h, names, frame)
 
 
-__all__ = ["write_transforms_json", "read_transforms_json", "write_colmap_text", "read_colmap_text",
-           "rigid_inverse", "rotmat_to_quat_wxyz", "quat_wxyz_to_rotmat", "GL_FROM_CV"]
+__all__ = ["Cameras", "write_transforms_json", "read_transforms_json", "write_colmap_text", "read_colmap_text"]
