@@ -1,38 +1,71 @@
-# splatbridge — `make demo`, `make test`, `make bench`; each creates .venv and installs everything if missing.
+# splatbridge — `make demo`, `make test`, `make bench`; each creates .venv from the lock if missing.
+#
+# The lock (requirements/lock.txt: every transitive pin with sha256 hashes, CPython 3.11, Linux x86-64,
+# CPU torch) is what these targets install, so a fresh machine next year gets today's versions.
+# `make lock` regenerates it from pyproject's ranges; `make test-latest` is the upgrade canary: a second
+# venv with the newest versions the ranges allow, running the same suite.
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+LOCK   := requirements/lock.txt
+BENCH_LOCK := requirements/bench.txt
+LATEST ?= .venv-latest
+TOOLS  ?= .venv-tools
 # pytest workers (2 cores on the reference machine); override: make test JOBS=1
 JOBS   ?= 2
+PYTEST_ARGS := -n $(JOBS) --dist loadfile -p no:dash -q
+# hashes checked, nothing resolved: the lock is the whole environment
+PIP_LOCKED := -m pip install --quiet --require-hashes --no-deps
+PIP_COMPILE := $(TOOLS)/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras \
+	--no-emit-index-url --no-emit-find-links --no-emit-trusted-host
 
-.PHONY: all demo test bench bench-tiny clean-venv
+.PHONY: all demo test bench bench-tiny lock test-latest clean-venv
 
 all: $(STAMP)
 
-# torch first, pinned to the local CPU wheel: otherwise pip drags in a multi-GB CUDA build
-$(STAMP): pyproject.toml
+$(STAMP): $(LOCK) pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
-	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) $(PIP_LOCKED) -r $(LOCK)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m pip check
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/splatbridge run bridge hydra.run.dir=runs/demo
 
 test: $(STAMP)
-	$(PY) -m pytest -n $(JOBS) --dist loadfile -p no:dash -q
+	$(PY) -m pytest $(PYTEST_ARGS)
 
-# peers for the ratios (open3d-cpu, cgal, pyransac3d, gsplat); gsplat is used for its torch code only
+# peers for the ratios (open3d-cpu, cgal, pyransac3d; gsplat comes with the test extra)
 bench: $(STAMP)
 	-command -v apt-get >/dev/null && (dpkg -s libusb-1.0-0 >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq libusb-1.0-0))
-	$(PY) -m pip install --quiet open3d-cpu cgal pyransac3d
-	$(PY) -m pip install --quiet --no-deps gsplat
+	$(PY) $(PIP_LOCKED) -r $(BENCH_LOCK)
 	$(PY) benchmarks/run_all.py
 
 bench-tiny: $(STAMP)
 	$(PY) benchmarks/run_all.py --tiny
+
+$(TOOLS)/bin/pip-compile:
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/pip install --quiet 'pip-tools==7.*'
+
+# Re-resolve pyproject's ranges (keeps current pins where they still fit; add --upgrade to move them):
+#   make lock            # after editing pyproject
+#   make lock UPGRADE=1  # take the newest versions, then `make test` before committing
+lock: $(TOOLS)/bin/pip-compile
+	$(PIP_COMPILE) $(if $(UPGRADE),--upgrade) --extra test -o $(LOCK) pyproject.toml requirements/torch-cpu.in
+	cd requirements && ../$(PIP_COMPILE) $(if $(UPGRADE),--upgrade) -o bench.txt bench.in
+
+# The canary: newest versions the ranges allow (torch stays the local CPU wheel), same suite.
+test-latest:
+	rm -rf $(LATEST)
+	$(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/pip install --quiet torch==2.13.0
+	$(LATEST)/bin/pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
+	$(LATEST)/bin/pip freeze --exclude-editable > $(LATEST)/versions.txt
+	@echo "newest versions: $(LATEST)/versions.txt (diff against $(LOCK) to see what moved)"
+	$(LATEST)/bin/python -m pytest $(PYTEST_ARGS)
 
 clean-venv:
 	rm -rf $(VENV)
