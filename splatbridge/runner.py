@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import sys
-import tempfile
 import threading
 import time
 from contextlib import contextmanager
@@ -410,13 +408,6 @@ def write_run_dir(result: RunResult, run_dir: Path) -> None:
         if m is None:
             continue
         final = out_root / name
-        tmp = Path(tempfile.mkdtemp(dir=out_root, prefix=f".{name}."))
-        try:
+        with atomic.target_dir(final) as tmp:
             result.cache.materialize(m, tmp)
-            if final.exists():
-                shutil.rmtree(final)
-            os.replace(tmp, final)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
     _write_json_atomic(run_dir / "run.json", result.record())

@@ -8,16 +8,14 @@ Both directions convert in one place: ``_ZUP_TO_YUP`` below. GLB export writes o
 from __future__ import annotations
 
 import json
-import os
 import struct
-import tempfile
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
 
-from splatbridge import InputError, InputPath, NodeError, node
+from splatbridge import InputError, InputPath, NodeError, atomic, node
 from splatbridge.artifacts import Mesh
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "ft": 304.8}
@@ -340,19 +338,11 @@ def export_glb(mesh: Mesh, *, path: str, overwrite: bool = True) -> Mesh:
     if p.is_dir():
         raise InputError(f"mesh.export_glb: '{path}' is a folder, expected a .glb file path")
     data = glb_bytes(mesh)
-    tmp = None
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".tmp.glb", dir=str(p.parent))
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        check_glb(Path(tmp), mesh)  # before replacing: a bad export never clobbers a good file
-        os.replace(tmp, p)
+        with atomic.target(p, suffix=".tmp.glb") as tmp:
+            tmp.write_bytes(data)
+            check_glb(tmp, mesh)  # before replacing: a bad export never clobbers a good file
     except OSError as exc:  # parent is a file, read-only folder, full disk
         raise NodeError(f"mesh.export_glb: cannot write '{path}' ({exc.strerror or exc})", op="mesh.export_glb") from exc
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
     return mesh

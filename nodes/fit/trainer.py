@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -27,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from splatbridge import InputError, NodeError, progress
+from splatbridge import InputError, NodeError, atomic, progress
 from splatbridge.artifacts import Cameras, Gaussians, Mesh, RenderSet, write_gaussians_ply
 
 from . import losses
@@ -108,18 +106,10 @@ def _check_inputs(g: Gaussians, cams: Cameras, target: RenderSet, mesh: Mesh | N
 
 
 def _atomic_write(path: Path, write) -> None:
-    """Write via ``write(tmp_path)`` into a temp file beside ``path``, fsync, then ``os.replace``."""
+    """Write via ``write(tmp_path)`` into a temp file beside ``path``, fsync, then rename (``atomic``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic.target(path) as tmp:
+        write(tmp)
 
 
 def _scene_extent(g: Gaussians, mesh: Mesh | None) -> float:

@@ -8,14 +8,13 @@ the atomic replace and the read-back check.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
 from pydantic import Field
 
-from splatbridge import InputError, InputPath, NodeError, node
+from splatbridge import InputError, InputPath, NodeError, atomic, node
 from splatbridge.artifacts import Gaussians, read_gaussians_ply, write_gaussians_ply
 
 _FIELDS = ("means", "log_scales", "quats", "logit_opacities", "sh", "part_id",
@@ -23,7 +22,7 @@ _FIELDS = ("means", "log_scales", "quats", "logit_opacities", "sh", "part_id",
 
 
 def save_ply_fn(gaussians: Gaussians, path: str | os.PathLike) -> Path:
-    """Write ``gaussians`` to ``path`` (temp file in the same folder + os.replace), re-read and compare."""
+    """Write ``gaussians`` to ``path`` (``splatbridge.atomic``: temp file beside it + rename), re-read and compare."""
     path = Path(path).expanduser()
     if path.suffix.lower() != ".ply":
         raise InputError(f"gaussians.save_ply: path must end in .ply, got '{path}'")
@@ -32,28 +31,17 @@ def save_ply_fn(gaussians: Gaussians, path: str | os.PathLike) -> Path:
     if path.is_dir():
         raise InputError(f"gaussians.save_ply: '{path}' is a folder; give a file path ending in .ply")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise NodeError(f"gaussians.save_ply: cannot write in '{path.parent}' ({exc.strerror or exc})",
-                        op="gaussians.save_ply") from exc
-    os.close(fd)
-    try:
-        write_gaussians_ply(gaussians, Path(tmp))
-        back = read_gaussians_ply(Path(tmp))
-        for name in _FIELDS:
-            a, b = getattr(gaussians, name), getattr(back, name)
-            if (a is None) != (b is None) or (a is not None and not np.array_equal(a, b)):
-                raise NodeError(f"gaussians.save_ply: '{name}' read back from '{path}' differs from what was written",
-                                op="gaussians.save_ply")
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        with atomic.target(path) as tmp:
+            write_gaussians_ply(gaussians, tmp)
+            back = read_gaussians_ply(tmp)
+            for name in _FIELDS:
+                a, b = getattr(gaussians, name), getattr(back, name)
+                if (a is None) != (b is None) or (a is not None and not np.array_equal(a, b)):
+                    raise NodeError(f"gaussians.save_ply: '{name}' read back from '{path}' differs from what was "
+                                    f"written", op="gaussians.save_ply")
     except OSError as exc:
         raise NodeError(f"gaussians.save_ply: cannot write '{path}' ({exc.strerror or exc})",
                         op="gaussians.save_ply") from exc
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

@@ -10,14 +10,13 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
 
-from splatbridge import InputError, InputPath, NodeError, node
+from splatbridge import InputError, InputPath, NodeError, atomic, node
 from splatbridge.artifacts import Cameras, Mesh, Metrics
 from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
 
@@ -239,7 +238,7 @@ def save(
         out.mkdir(parents=True, exist_ok=True)
         # write everything into a temp folder inside out, then move each file into place: a failure while
         # writing (full disk) leaves out as it was
-        tmp = Path(tempfile.mkdtemp(prefix=".cameras.save.tmp-", dir=out))
+        tmp = atomic.temp_dir(out, ".cameras.save.tmp-")
         files = []
         if format in ("both", "transforms_json"):
             write_transforms_json(cameras, tmp / "transforms.json")

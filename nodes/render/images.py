@@ -19,16 +19,13 @@ temporary sibling and renamed into place, so a reader never sees half a dataset.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
 from pydantic import Field
 
-from splatbridge import InputError, NodeError, node, progress
+from splatbridge import InputError, NodeError, atomic, node, progress
 from splatbridge.artifacts import Cameras, Metrics, RenderSet
 from splatbridge.artifacts.cameras import write_colmap_text, write_transforms_json
 from splatbridge.artifacts.frames import rigid_inverse
@@ -132,8 +129,7 @@ def write_training_folder(renders: RenderSet, path, *, background=None, n_points
     if out.exists() and not overwrite:
         raise InputError(f"render.save_images: {out} exists (set overwrite: true to replace it)")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
+    with atomic.target_dir(out) as tmp:  # the folder is replaced as a whole: no mix of old and new files
         (tmp / "images").mkdir()
         for i, name in enumerate(names):
             rgba = straight_rgba(renders.rgb[i], renders.alpha[i], background)
@@ -146,17 +142,6 @@ def write_training_folder(renders: RenderSet, path, *, background=None, n_points
         write_colmap_text(cams_out, tmp / "sparse" / "0", points=pts, colors=cols)
         if len(pts):
             _write_points_ply(tmp / "sparse_pc.ply", pts, cols)
-        os.chmod(tmp, 0o755)  # mkdtemp makes it private
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-            os.replace(out, old / "d")
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     progress(C + 1, C + 1, "done")
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     return {"path": str(out), "files": files, "n_images": C, "n_points": len(pts), "width": W, "height": H}
