@@ -8,11 +8,10 @@ Readers validate: missing, empty, corrupt or shape-less files raise InputError n
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from pathlib import Path
 
+from . import atomic
 from .errors import InputError
 
 _TIMESTAMP = "2000-01-01T00:00:00"  # fixed: equal models give equal files
@@ -23,19 +22,6 @@ def _quiet():
 
     for printer in Message.DefaultMessenger_s().Printers():
         printer.SetTraceLevel(Message_Gravity.Message_Fail)
-
-
-def _atomic_target(path: Path):
-    """A temp file beside ``path`` (same file system, so os.replace is atomic)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    os.close(fd)
-    return Path(tmp)
-
-
-def _finish_atomic(tmp: Path, path: Path) -> None:
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def _header(writer, name: str) -> None:
@@ -89,13 +75,7 @@ def write_step_assembly(model, path) -> None:
         # a model read from STEP and not modified is written back byte for byte: re-translating would
         # re-parametrise periodic curves, so save -> load -> save keeps the artifact's digest
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = _atomic_target(path)
-        try:
-            tmp.write_bytes(source["bytes"])
-            _finish_atomic(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        atomic.write_bytes(path, source["bytes"])
         return
     _quiet()
     doc = TDocStd_Document(TCollection_ExtendedString("XmlOcaf"))
@@ -140,8 +120,7 @@ def write_step_assembly(model, path) -> None:
     if not writer.Transfer(doc, STEPControl_StepModelType.STEPControl_AsIs):
         raise InputError(f"{path}: OCP could not translate model '{model.name}' to STEP")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _atomic_target(path)
-    try:
+    with atomic.target(path) as tmp:
         if writer.Write(str(tmp)) != IFSelect_ReturnStatus.IFSelect_RetDone:
             raise InputError(f"{path}: OCP failed to write the STEP file")
         _renumber_occurrences(tmp)
@@ -149,10 +128,6 @@ def write_step_assembly(model, path) -> None:
         lost = [lb for lb in model.labels if lb.isascii() and lb not in names]
         if lost:
             raise InputError(f"{path}: part label(s) {lost} missing from the written STEP products {names}")
-        _finish_atomic(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def _renumber_occurrences(path: Path) -> None:
@@ -317,14 +292,9 @@ def write_step_shape(shape, path) -> None:
     if writer.Transfer(s, STEPControl_StepModelType.STEPControl_AsIs) != IFSelect_ReturnStatus.IFSelect_RetDone:
         raise InputError(f"{path}: OCP could not translate the shape to STEP")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _atomic_target(path)
-    try:
+    with atomic.target(path) as tmp:
         if writer.Write(str(tmp)) != IFSelect_ReturnStatus.IFSelect_RetDone:
             raise InputError(f"{path}: OCP failed to write the STEP file")
-        _finish_atomic(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def read_step_shape(path):
