@@ -1,8 +1,16 @@
 """Mesh metrics against a reference surface: Chamfer, accuracy/completeness, F-score, normal consistency,
 topology (watertight, manifold, Euler, genus, components) and triangle quality.
 
-Distances are point-to-point between area-uniform samples of both surfaces (DTU / Occupancy-Networks
-protocol), drawn with a fixed seed so a score is reproducible. Conventions:
+Two distance conventions, both reported, named by suffix:
+
+- sample-to-sample (no suffix; DTU / Occupancy-Networks protocol): area-uniform samples of both surfaces,
+  each sample's distance to the nearest *sample* of the other surface. Its own floor is the sample spacing
+  (≈ 0.15 % of the diagonal at 100 k samples), so it cannot show progress below that.
+- point-to-surface (suffix ``_p2s``): the same samples, each one's exact distance to the nearest point on
+  the other mesh's *triangles* (Warp ``mesh_query_point_no_sign`` on a BVH). Its floor is 0 (a mesh
+  against itself scores 0), so it keeps measuring below the sampling floor.
+
+Samples are drawn with a fixed seed so a score is reproducible. Conventions (each also with ``_p2s``):
 
 - ``chamfer_l1`` = ½ (mean accuracy + mean completeness), unsquared (DTU / ONet).
 - ``chamfer_sq_sum`` = mean(acc²) + mean(comp²), the seed's squared-sum Chamfer.
@@ -17,6 +25,7 @@ from __future__ import annotations
 from typing import Annotated
 
 import numpy as np
+import warp as wp
 from pydantic import Field
 
 from splatbridge import InputError, node
@@ -125,7 +134,82 @@ def triangle_quality(V: np.ndarray, F: np.ndarray) -> dict[str, float]:
     }
 
 
-def compare(pred_V, pred_F, ref_V, ref_F, *, n_samples: int, seed: int, tau_fractions) -> dict[str, float]:
+P2S_THREADS = 2  # Warp CPU launches are single-threaded: queries are split over this many launch threads
+
+
+@wp.kernel
+def _closest_kernel(mesh: wp.uint64, points: wp.array(dtype=wp.vec3d), max_dist: float, offset: int,
+                    out: wp.array(dtype=wp.float64)):
+    tid = wp.tid() + offset
+    p = points[tid]
+    pf = wp.vec3(float(p[0]), float(p[1]), float(p[2]))
+    q = wp.mesh_query_point_no_sign(mesh, pf, max_dist)
+    if q.result:
+        # the closest point from the float32 BVH, its distance recomputed in float64 from the barycentrics
+        c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        d = wp.vec3d(p[0] - wp.float64(c[0]), p[1] - wp.float64(c[1]), p[2] - wp.float64(c[2]))
+        out[tid] = wp.length(d)
+    else:
+        out[tid] = wp.float64(-1.0)
+
+
+def point_to_surface(points: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(P,) float64 exact distance of each point to the nearest point of the triangles (V, F).
+
+    Warp ``mesh_query_point_no_sign`` on a BVH of the mesh; coordinates are shifted to the mesh's bbox
+    centre first so float32 keeps its precision far from the origin. Unsigned (open meshes are fine).
+    """
+    import threading
+
+    points = np.asarray(points, np.float64)
+    if len(points) == 0:
+        return np.zeros(0)
+    c = 0.5 * (V.min(0) + V.max(0))
+    wp.init()
+    mesh = wp.Mesh(wp.array((V - c).astype(np.float32), dtype=wp.vec3, device="cpu"),
+                   wp.array(np.asarray(F, np.int32).reshape(-1), dtype=wp.int32, device="cpu"))
+    pts = wp.array(points - c, dtype=wp.vec3d, device="cpu")
+    out = wp.zeros(len(points), dtype=wp.float64, device="cpu")
+    max_dist = float(4.0 * (np.linalg.norm(np.ptp(V, 0)) + np.abs(points - c).max()) + 1.0)
+    bounds = np.linspace(0, len(points), P2S_THREADS + 1).astype(np.int64)
+
+    def run(a, b):
+        if b > a:
+            wp.launch(_closest_kernel, dim=int(b - a), inputs=[mesh.id, pts, max_dist, int(a), out], device="cpu")
+
+    ts = [threading.Thread(target=run, args=(bounds[i], bounds[i + 1])) for i in range(P2S_THREADS)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    wp.synchronize_device("cpu")
+    d = out.numpy().copy()
+    if np.any(d < 0):  # cannot happen with max_dist above the farthest possible distance
+        raise RuntimeError(f"point_to_surface: {int((d < 0).sum())} queries found no triangle")
+    return d
+
+
+def _distance_stats(d_acc, d_comp, diag, tau_fractions, sfx: str) -> dict[str, float]:
+    out = {
+        f"accuracy{sfx}": float(d_acc.mean()), f"completeness{sfx}": float(d_comp.mean()),
+        f"accuracy_median{sfx}": float(np.median(d_acc)), f"completeness_median{sfx}": float(np.median(d_comp)),
+        f"chamfer_l1{sfx}": float(0.5 * (d_acc.mean() + d_comp.mean())),
+        f"chamfer_sq_sum{sfx}": float((d_acc**2).mean() + (d_comp**2).mean()),
+        f"hausdorff{sfx}": float(max(d_acc.max(), d_comp.max())),
+    }
+    out[f"chamfer_l1_rel{sfx}"] = out[f"chamfer_l1{sfx}"] / diag  # fraction of the reference bbox diagonal
+    for frac in tau_fractions:
+        tau = frac * diag
+        prec, rec = float((d_acc < tau).mean()), float((d_comp < tau).mean())
+        tag = _tag(frac)
+        out[f"precision_{tag}{sfx}"] = prec
+        out[f"recall_{tag}{sfx}"] = rec
+        out[f"fscore_{tag}{sfx}"] = 0.0 if prec + rec == 0 else 2 * prec * rec / (prec + rec)
+    return out
+
+
+def compare(pred_V, pred_F, ref_V, ref_F, *, n_samples: int, seed: int, tau_fractions,
+            point_to_surface_metrics: bool = True) -> dict[str, float]:
     """Distance metrics between two triangle surfaces from ``n_samples`` area-uniform samples each."""
     from scipy.spatial import cKDTree
 
@@ -136,29 +220,19 @@ def compare(pred_V, pred_F, ref_V, ref_F, *, n_samples: int, seed: int, tau_frac
     d_acc, i_acc = cKDTree(g).query(p, workers=2)
     d_comp, i_comp = cKDTree(p).query(g, workers=2)
     diag = float(np.linalg.norm(ref_V.max(0) - ref_V.min(0)))
-    out = {
-        "accuracy": float(d_acc.mean()), "completeness": float(d_comp.mean()),
-        "accuracy_median": float(np.median(d_acc)), "completeness_median": float(np.median(d_comp)),
-        "chamfer_l1": float(0.5 * (d_acc.mean() + d_comp.mean())),
-        "chamfer_sq_sum": float((d_acc**2).mean() + (d_comp**2).mean()),
-        "hausdorff": float(max(d_acc.max(), d_comp.max())),
-        "bbox_diagonal": diag,
-    }
-    out["chamfer_l1_rel"] = out["chamfer_l1"] / diag  # fraction of the reference bbox diagonal
+    out = {"bbox_diagonal": diag}
+    out.update(_distance_stats(d_acc, d_comp, diag, tau_fractions, ""))
     nc_acc = np.abs((pn * gn[i_acc]).sum(1)).mean()
     nc_comp = np.abs((gn * pn[i_comp]).sum(1)).mean()
     out["normal_consistency"] = float(0.5 * (nc_acc + nc_comp))
-    for frac in tau_fractions:
-        tau = frac * diag
-        prec, rec = float((d_acc < tau).mean()), float((d_comp < tau).mean())
-        tag = _tag(frac)
-        out[f"precision_{tag}"] = prec
-        out[f"recall_{tag}"] = rec
-        out[f"fscore_{tag}"] = 0.0 if prec + rec == 0 else 2 * prec * rec / (prec + rec)
+    if point_to_surface_metrics:
+        # the same samples, each to the other mesh's triangles: exact, no sampling floor
+        out.update(_distance_stats(point_to_surface(p, ref_V, ref_F), point_to_surface(g, pred_V, pred_F),
+                                   diag, tau_fractions, "_p2s"))
     return out
 
 
-@node("evaluate.mesh", version="1", requires=("pymeshlab", "scipy"))
+@node("evaluate.mesh", version="2", requires=("pymeshlab", "scipy", "warp-lang"))
 def evaluate_mesh(
     pred: Mesh,
     reference: Mesh,
@@ -170,6 +244,7 @@ def evaluate_mesh(
 ) -> Metrics:
     """Score a mesh against a reference (e.g. the tessellated CAD): Chamfer (DTU ½(acc+comp) and the seed's
     squared sum), accuracy, completeness, F-score at τ, normal consistency, topology and triangle quality.
+    Every distance metric comes twice: sample-to-sample (no suffix) and sample-to-triangles (``_p2s``, exact).
 
     Both meshes must share units; distances are in those units, ``*_rel`` values are fractions of the
     reference bbox diagonal. See the module docstring for the exact definitions.
@@ -199,11 +274,12 @@ def evaluate_mesh(
     vals["n_faces"] = len(pred.faces)
     return Metrics(vals, provenance={"op": "evaluate.mesh", "n_samples": n_samples, "seed": seed,
                                      "tau_fractions": list(tau_fractions), "units": pred.units,
-                                     "distance": "point-to-point between area-uniform samples"})
+                                     "distance": "point-to-point between area-uniform samples (no suffix); "
+                                                 "samples to the other mesh's triangles (suffix _p2s)"})
 
 
-TABLE_COLUMNS = ["chamfer_l1", "chamfer_l1_rel", "chamfer_sq_sum", "accuracy", "completeness", "fscore_1pct",
-                 "fscore_0p5pct", "normal_consistency", "watertight", "manifold", "components", "genus", "n_faces",
+TABLE_COLUMNS = ["chamfer_l1", "chamfer_l1_rel", "chamfer_l1_p2s", "chamfer_l1_rel_p2s", "chamfer_sq_sum",
+                 "accuracy", "completeness", "fscore_1pct", "fscore_0p5pct", "fscore_1pct_p2s", "fscore_0p5pct_p2s", "normal_consistency", "watertight", "manifold", "components", "genus", "n_faces",
                  "aspect_ratio_mean", "edge_ratio_p95"]
 
 

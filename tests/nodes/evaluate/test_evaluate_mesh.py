@@ -7,7 +7,7 @@ from scipy.spatial.distance import cdist
 
 from splatbridge import InputError
 from splatbridge.artifacts import Mesh
-from splatbridge.nodes.evaluate.mesh_metrics import evaluate_mesh, sample_surface, topology
+from splatbridge.nodes.evaluate.mesh_metrics import evaluate_mesh, point_to_surface, sample_surface, topology
 
 
 def _mesh(tm, **kw):
@@ -67,6 +67,29 @@ def test_fscore_two_spheres_closed_form():
     assert m["recall_1pct"] == pytest.approx(frac, abs=0.02)
     assert m["fscore_1pct"] == pytest.approx(frac, abs=0.02)
     assert m["normal_consistency"] > 0.99
+    # point-to-surface: exact distances, so the closed form holds to the faceting error (sagitta ~1e-4)
+    assert m["precision_1pct_p2s"] == pytest.approx(frac, abs=0.005)
+    assert m["recall_1pct_p2s"] == pytest.approx(frac, abs=0.005)
+
+
+def test_point_to_surface_matches_trimesh_and_has_no_floor():
+    a = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    a.apply_translation([500.0, -200.0, 30.0])  # far from the origin: float32 BVH, float64 distances
+    rng = np.random.default_rng(3)
+    pts = a.bounds[0] - 0.5 + rng.random((3000, 3)) * (np.ptp(a.bounds, 0) + 1.0)
+    d = point_to_surface(pts, a.vertices, a.faces)
+    _, ref, _ = trimesh.proximity.closest_point(a, pts)
+    assert np.abs(d - ref).max() < 1e-4
+    # a mesh against itself: the sample-to-sample Chamfer sits at its sampling floor, point-to-surface at ~0
+    s = trimesh.creation.icosphere(subdivisions=3)
+    m = evaluate_mesh(_mesh(s), _mesh(s), n_samples=20000, quality=False)
+    assert m["chamfer_l1_rel"] > 1e-3
+    assert m["chamfer_l1_rel_p2s"] < 1e-6 and m["fscore_0p5pct_p2s"] == 1.0
+    # concentric radii 1 and 1.012 with the same tessellation: every p2s distance lies near 0.012
+    outer = trimesh.creation.icosphere(subdivisions=3, radius=1.012)
+    m = evaluate_mesh(_mesh(outer), _mesh(s), n_samples=20000, quality=False)
+    assert m["accuracy_p2s"] == pytest.approx(0.012, rel=0.05) and m["completeness_p2s"] == pytest.approx(0.012, rel=0.05)
+    assert m["chamfer_l1_p2s"] < m["chamfer_l1"]
 
 
 @pytest.mark.parametrize("case", ["closed", "hole", "fin", "flipped", "torus"])
