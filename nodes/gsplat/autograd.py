@@ -113,8 +113,8 @@ def bin_tiles(means2d: torch.Tensor, radii: torch.Tensor, depths: torch.Tensor, 
     counts = torch.empty(n, dtype=torch.int32)
     ranges = _split(n, _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
     wc = _wp(counts)
-    _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mu, rad, tile_size, tiles_x, tiles_y], [wc], device=_DEVICE),
-                ranges)
+    grid = [tile_size, tiles_x, tiles_y]
+    _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mu, rad, *grid], [wc], device=_DEVICE), ranges)
     dkeys = torch.empty(2 * n, dtype=torch.float32)
     order = torch.empty(2 * n, dtype=torch.int32)
     wp.launch(K.depth_keys, n, [_wp(depths.reshape(n).float()), rad], [_wp(dkeys), _wp(order)], device=_DEVICE)
@@ -133,8 +133,8 @@ def bin_tiles(means2d: torch.Tensor, radii: torch.Tensor, depths: torch.Tensor, 
     ids = torch.empty(max(2 * total, 2), dtype=torch.int32)
     if total:
         wk, wi, wo = _wp(keys), _wp(ids), _wp(offsets_t)
-        _run_ranges(lambda a, b: wp.launch(K.emit_tiles, b - a, [a, mu, rad, tile_size, tiles_x, tiles_y, N, wo], [wk, wi],
-                                           device=_DEVICE), ranges)
+        _run_ranges(lambda a, b: wp.launch(K.emit_tiles, b - a, [a, mu, rad, *grid, N, wo], [wk, wi], device=_DEVICE),
+                    ranges)
         end_bit = max(1, int(math.ceil(math.log2(n_jobs + 1))))
         wp.utils.radix_sort_pairs(wk, wi, total, 0, end_bit)
         wp.launch(K.tile_ranges, total, [wk, total], [_wp(starts), _wp(ends)], device=_DEVICE)
@@ -188,13 +188,13 @@ class _CompositeFn(torch.autograd.Function):
         out_last = torch.empty(P, dtype=torch.int32)
         done = torch.empty(P, dtype=torch.int32)
         n_tiles = bins.tiles_x * bins.tiles_y
+        dims = [bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg]
         shared = [_wp(bins.starts), _wp(bins.ends), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2),
                   _wp(q.reshape(-1, 3), wp.vec3), _wp(op.reshape(-1)), _wp(col.reshape(-1, D)), _wp(bg), _wp(done)]
         outs = [_wp(out_colors), _wp(out_alpha), _wp(out_T), _wp(out_last)]
 
         def run(_j, a, b):
-            wp.launch(K.composite, b - a, [a, bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg] + shared, outs,
-                      device=_DEVICE)
+            wp.launch(K.composite, b - a, [a, *dims] + shared, outs, device=_DEVICE)
 
         workers = _N_THREADS if len(bins.ids) >= _MIN_PARALLEL_PAIRS else 1
         chunks = _job_chunks(bins, workers * _CHUNKS_PER_THREAD if workers > 1 else 1)
@@ -221,6 +221,7 @@ class _CompositeFn(torch.autograd.Function):
         adj = {"means2d": _zeros(nt, n, 2), "conics": _zeros(nt, n, 3), "opacities": _zeros(nt, n),
                "colors": _zeros(nt, n, D), "abs": _zeros(nt, n, 2)}
         n_tiles = bins.tiles_x * bins.tiles_y
+        dims = [bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg]
         shared = [_wp(bins.starts), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2), _wp(q.reshape(-1, 3), wp.vec3),
                   _wp(op.reshape(-1)), _wp(col.reshape(-1, D)), _wp(bg), _wp(out_T), _wp(out_last),
                   _wp(v_colors), _wp(v_alphas), _wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f))]
@@ -228,8 +229,7 @@ class _CompositeFn(torch.autograd.Function):
         def run(j, a, b):
             outs = [_wp(adj["means2d"][j], wp.vec2), _wp(adj["conics"][j], wp.vec3), _wp(adj["opacities"][j]),
                     _wp(adj["colors"][j]), _wp(adj["abs"][j], wp.vec2)]
-            wp.launch(K.composite_backward, b - a, [a, bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg] + shared,
-                      outs, device=_DEVICE)
+            wp.launch(K.composite_backward, b - a, [a, *dims] + shared, outs, device=_DEVICE)
 
         if n and P:
             _run_dynamic(run, ctx.chunks, nt)

@@ -151,7 +151,8 @@ def rasterization(
                        render_mode, rasterize_mode, covars, tile_size)
     if problems:
         head = f"{_WHERE}: {len(problems)} problem{'s' if len(problems) > 1 else ''} with the arguments:"
-        raise InputError("\n  - ".join([head] + problems) + "\nSee docs/gsplat_on_cpu.md for what this CPU backend supports.")
+        raise InputError("\n  - ".join([head] + problems)
+                         + "\nSee docs/gsplat_on_cpu.md for what this CPU backend supports.")
 
     N, C = means.shape[0], viewmats.shape[0]
     if covars is None:

@@ -163,7 +163,8 @@ def random_scene(n=300, n_cameras=2, width=56, height=40, *, sh_degree=None, n_c
         viewmats[c, :3, :3] = torch.tensor([[1.0, 0, 0], [0, torch.cos(torch.tensor(a)), -torch.sin(torch.tensor(a))],
                                             [0, torch.sin(torch.tensor(a)), torch.cos(torch.tensor(a))]])
         viewmats[c, 0, 3] = 0.2 * c
-    Ks = torch.tensor([[0.9 * width, 0, 0.47 * width], [0, 0.9 * width, 0.53 * height], [0, 0, 1]]).repeat(n_cameras, 1, 1)
+    f = 0.9 * width
+    Ks = torch.tensor([[f, 0, 0.47 * width], [0, f, 0.53 * height], [0, 0, 1]]).repeat(n_cameras, 1, 1)
     return {"means": means, "quats": quats, "scales": scales, "opacities": opacities, "colors": colors,
             "viewmats": viewmats, "Ks": Ks, "width": width, "height": height}
 
