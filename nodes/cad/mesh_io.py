@@ -44,8 +44,9 @@ def mesh_defects(vertices: np.ndarray, faces: np.ndarray) -> dict[str, int]:
     area2 = np.linalg.norm(np.cross(Vf[F[:, 1]] - Vf[F[:, 0]], Vf[F[:, 2]] - Vf[F[:, 0]]), axis=1)
     diag = float(np.linalg.norm(Vf[finite].max(0) - Vf[finite].min(0))) if finite.any() else 0.0
     out["degenerate_faces"] = int((rep | (area2 <= 2 * DEGENERATE_REL_AREA * diag * diag)).sum())
-    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
+    import trimesh
+
+    counts = np.bincount(trimesh.Trimesh(Vf, F, process=False).edges_unique_inverse)  # faces per edge
     out["non_manifold_edges"] = int((counts > 2).sum())
     out["boundary_edges"] = int((counts == 1).sum())
     out["unreferenced_vertices"] = int(len(V) - len(np.unique(F)))

@@ -46,11 +46,11 @@ def mesh_part_properties(mesh: Mesh, part: int) -> dict:
     cr = np.cross(b - a, c - a)
     area = 0.5 * np.linalg.norm(cr, axis=1).sum()
     vol = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
-    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
+    import trimesh
+
     used = mesh.vertices[np.unique(F)]
     return {"area": float(area), "volume": float(vol), "bbox_min": used.min(0).tolist(), "bbox_max": used.max(0).tolist(),
-            "watertight": bool(np.all(counts == 2))}
+            "watertight": bool(trimesh.Trimesh(mesh.vertices, F, process=False).is_watertight)}
 
 
 def properties(model: CadModel, mesh: Mesh | None = None, tolerance: float = DEFAULT_TOLERANCE_MM,

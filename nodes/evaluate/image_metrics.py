@@ -17,6 +17,7 @@ from scipy.ndimage import correlate1d
 
 from splatbridge import InputError, node
 from splatbridge.artifacts import Metrics, RenderSet
+from splatbridge.artifacts.metrics import psnr_from_mse
 
 MASK_ALPHA = 0.5  # a target pixel belongs to the object when its alpha is at least this
 SSIM_SIGMA = 1.5
@@ -54,10 +55,6 @@ def ssim_mean(smap: np.ndarray) -> float:
     return float(smap[r:-r, r:-r].mean())
 
 
-def _psnr(mse: float) -> float:
-    return float("inf") if mse <= 0 else float(-10.0 * np.log10(mse))
-
-
 def _mean(xs: list[float]) -> float:
     """Mean ignoring NaN (views with an empty mask); NaN when nothing is left."""
     xs = [x for x in xs if not np.isnan(x)]
@@ -89,11 +86,11 @@ def view_metrics(pred: np.ndarray, target: np.ndarray, mask: np.ndarray | None =
     b = np.asarray(target, np.float64)
     err = ((a - b) ** 2).mean(-1)
     smap = ssim_map(a, b)
-    out = {"psnr": _psnr(float(err.mean())), "ssim": ssim_mean(smap)}
+    out = {"psnr": psnr_from_mse(float(err.mean())), "ssim": ssim_mean(smap)}
     if mask is not None:
         m = np.asarray(mask, bool)
         if m.any():
-            out["psnr_masked"] = _psnr(float(err[m].mean()))
+            out["psnr_masked"] = psnr_from_mse(float(err[m].mean()))
             out["ssim_masked"] = float(smap[m].mean())
         else:
             out["psnr_masked"] = out["ssim_masked"] = float("nan")
@@ -142,7 +139,7 @@ def images(pred: RenderSet, target: RenderSet, *,
             m = (pid == p) & sel
             if m.any():
                 name = names[p] if p < len(names) else f"part{p}"
-                values[f"psnr_part/{name}"] = _psnr(float(err[m].mean()))
+                values[f"psnr_part/{name}"] = psnr_from_mse(float(err[m].mean()))
     rows = [{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items()} for r in rows]
     return Metrics(values, provenance={"op": "evaluate.images", "test_every": test_every, "mask": mask,
                                        "ssim": "gaussian window 11, sigma 1.5, K1 0.01, K2 0.03, data range 1"},

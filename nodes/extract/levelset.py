@@ -18,6 +18,7 @@ from pydantic import Field
 
 from splatbridge import InputError, NodeError, node, progress
 from splatbridge.artifacts import Gaussians, Mesh
+from splatbridge.artifacts.frames import quat_wxyz_to_rotmat
 
 from .components import keep_largest
 from .views import check_gaussians, mesh_from, opacities, scene_box
@@ -52,12 +53,7 @@ def density_grid(gaussians: Gaussians, keep: np.ndarray, lo: np.ndarray, dims: n
     """(X, Y, Z) float32 Σ αᵢ exp(-½ dᵀ (Σᵢ + (voxel/2)² I)⁻¹ d) at voxel centres lo + voxel·(i, j, k)."""
     g = gaussians
     means = g.means[keep].astype(np.float64)
-    q = g.quats[keep].astype(np.float64)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    R = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], 1),
-                  np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], 1),
-                  np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1)], 1)
+    R = quat_wxyz_to_rotmat(g.quats[keep])
     var = np.exp(2 * g.log_scales[keep].astype(np.float64)) + (0.5 * voxel) ** 2
     prec = np.einsum("nij,nj,nkj->nik", R, 1.0 / var, R)
     radii = CUTOFF_SIGMAS * np.sqrt(var.max(1))

@@ -10,6 +10,7 @@ from pydantic import Field
 
 from splatbridge import InputError, NodeError, node, progress
 from splatbridge.artifacts import Cameras, Gaussians, Mesh
+from splatbridge.artifacts.frames import quat_wxyz_to_rotmat
 
 from .fusion import backproject
 from .views import check_gaussians, mesh_from, opacities, render_maps, scene_box, shortest_axes
@@ -166,12 +167,7 @@ def surfels(
         sig_n = np.exp(gaussians.log_scales[keep].astype(np.float64)).min(1)
         normals = orient_by_visibility(g_means, normals, VISIBLE_TOL_SIGMAS * sig_n, maps)
     # tangent axes (the two larger scales) and their σ
-    q = gaussians.quats[keep].astype(np.float64)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    R = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], 1),
-                  np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], 1),
-                  np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1)], 1)
+    R = quat_wxyz_to_rotmat(gaussians.quats[keep])
     s = np.exp(gaussians.log_scales[keep].astype(np.float64))
     order = np.argsort(s, axis=1)
     t1 = np.take_along_axis(R, order[:, None, 2:3].repeat(3, 1), 2)[..., 0] * np.take_along_axis(s, order[:, 2:3], 1)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..render.reference import quat_to_rotmat
 from .model import SplatModel
 
 
@@ -34,16 +35,6 @@ class DensityConfig:
     prune_screen_px: int = 0         # 0 = off
     max_count: int = 1_000_000
     split_factor: float = 1.6
-
-
-def _quat_rotmat(q: torch.Tensor) -> torch.Tensor:
-    q = q / q.norm(dim=1, keepdim=True).clamp_min(1e-12)
-    w, x, y, z = q.unbind(1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], 1).reshape(-1, 3, 3)
 
 
 def mean_view_gradient(model: SplatModel, width: int, height: int) -> torch.Tensor:
@@ -79,7 +70,7 @@ def densify(model: SplatModel, cfg: DensityConfig, extent: float, width: int, he
         mesh_flags.append(model.from_mesh[ci])
     if len(si):
         s = torch.exp(p["log_scales"][si]).repeat(2, 1)
-        R = _quat_rotmat(p["quats"][si]).repeat(2, 1, 1)
+        R = quat_to_rotmat(p["quats"][si]).repeat(2, 1, 1)
         offs = torch.randn(s.shape, generator=generator) * s
         new["means"].append(p["means"][si].repeat(2, 1) + torch.einsum("nij,nj->ni", R, offs))
         new["log_scales"].append(torch.log(s / cfg.split_factor))

@@ -10,10 +10,10 @@ is the INRIA 3DGS training loss.
 
 from __future__ import annotations
 
-import math
-
 import torch
 import torch.nn.functional as F
+
+from splatbridge.artifacts.metrics import psnr_from_mse  # noqa: F401  (the trainer logs losses.psnr_from_mse)
 
 SSIM_WINDOW = 11  # taps; skimage: radius = int(truncate * sigma + 0.5) = 5 with truncate 3.5
 SSIM_SIGMA = 1.5
@@ -85,11 +85,6 @@ def photometric_loss(pred: torch.Tensor, target: torch.Tensor, lambda_dssim: flo
     if lambda_dssim > 0:
         loss = loss + lambda_dssim * (1.0 - ssim(pred, target, padding="zeros"))
     return loss
-
-
-def psnr_from_mse(mse: float) -> float:
-    """PSNR in dB for data range 1 (inf for a perfect match)."""
-    return float("inf") if mse <= 0 else -10.0 * math.log10(mse)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -8,17 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from splatbridge.artifacts.frames import quat_wxyz_to_rotmat
+
 
 def quats_to_matrices(q: np.ndarray) -> np.ndarray:
-    """(N, 4) wxyz (normalised here) -> (N, 3, 3) float64 rotation matrices."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], 1)
+    """(N, 4) wxyz (normalised here) -> (N, 3, 3) float64 rotation matrices (``artifacts.frames``)."""
+    return quat_wxyz_to_rotmat(q)
 
 
 def matrices_to_quats(R: np.ndarray) -> np.ndarray:

@@ -10,10 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SH_C1 = 0.4886025119029199
-SH_C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
-SH_C3 = (-0.5900435899266435, 2.890611442640554, -0.4570457994644658, 0.3731763325901154, -0.4570457994644658,
-         1.445305721320277, -0.5900435899266435)
+from splatbridge.artifacts.sh import SH_C0, SH_C1, SH_C2, SH_C3
 # directions used to fit the band matrices: 64 Fibonacci-sphere points (condition number of the fit ~ 2)
 _N_DIRS = 64
 # rotate in chunks of this many Gaussians (memory ~ chunk · 64 · 16 · 8 bytes)
@@ -23,7 +20,7 @@ _CHUNK = 32768
 def sh_basis(dirs: np.ndarray, degree: int) -> np.ndarray:
     """(..., 3) unit directions -> (..., K) basis values with K = (degree+1)², INRIA ordering and signs."""
     x, y, z = dirs[..., 0], dirs[..., 1], dirs[..., 2]
-    out = [np.full_like(x, 0.28209479177387814)]
+    out = [np.full_like(x, SH_C0)]
     if degree >= 1:
         out += [-SH_C1 * y, SH_C1 * z, -SH_C1 * x]
     if degree >= 2:

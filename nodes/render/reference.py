@@ -27,12 +27,7 @@ import numpy as np
 import torch
 
 from splatbridge import InputError
-
-SH_C0 = 0.28209479177387814
-SH_C1 = 0.4886025119029199
-SH_C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
-SH_C3 = (-0.5900435899266435, 2.890611442640554, -0.4570457994644658, 0.3731763325901154,
-         -0.4570457994644658, 1.445305721320277, -0.5900435899266435)
+from splatbridge.artifacts.sh import SH_C0, SH_C1, SH_C2, SH_C3
 
 LOWPASS = 0.3            # added to the 2D covariance diagonal (pixels²), anti-aliasing as in 3DGS
 ALPHA_MIN = 1.0 / 255.0  # smaller alphas are skipped (their contribution is below 8-bit resolution); the only cut

@@ -7,6 +7,7 @@ import io
 import numpy as np
 
 from splatbridge.artifacts import RenderSet
+from splatbridge.artifacts.metrics import psnr_from_mse
 
 
 
@@ -43,9 +44,9 @@ def _views(n: int, max_views: int) -> np.ndarray:
 
 
 def psnr_per_view(gt: RenderSet, pred: RenderSet) -> np.ndarray:
-    """(C,) PSNR in dB of pred vs gt RGB (peak 1), over the whole image."""
+    """(C,) PSNR in dB of pred vs gt RGB (peak 1), over the whole image; inf for an exact view."""
     mse = ((gt.rgb.astype(np.float64) - pred.rgb.astype(np.float64)) ** 2).mean(axis=(1, 2, 3))
-    return 10.0 * np.log10(1.0 / np.maximum(mse, 1e-12))
+    return psnr_from_mse(mse)
 
 
 def render_grid(gt: RenderSet | None, pred: RenderSet | None, *, max_views: int = 6) -> tuple[bytes, list[str], float]:
@@ -101,7 +102,8 @@ def bar_plot(labels: list[str], values: list[float], *, ylabel: str, title: str,
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(max(4.0, 0.5 * len(labels) + 2), 3.0))
-    ax.bar(range(len(values)), values, color=colors or "#4c78a8")
+    # a non-finite value (PSNR of an exact match is inf) gets no bar; the caller's table states it
+    ax.bar(range(len(values)), [v if np.isfinite(v) else np.nan for v in values], color=colors or "#4c78a8")
     ax.set_xticks(range(len(values)))
     ax.set_xticklabels(labels, rotation=30, ha="right")
     ax.set_ylabel(ylabel)
