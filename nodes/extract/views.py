@@ -13,6 +13,7 @@ import numpy as np
 
 from splatbridge import InputError, NodeError, progress
 from splatbridge.artifacts import Cameras, Gaussians, Mesh
+from splatbridge.artifacts.frames import quat_wxyz_to_rotmat
 
 DEPTH_MODES = ("median", "expected")
 
@@ -108,14 +109,7 @@ def opacities(gaussians: Gaussians) -> np.ndarray:
 
 def shortest_axes(gaussians: Gaussians) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) unit world direction of each Gaussian's shortest axis and (N,) flatness σ_min / σ_mid."""
-    q = gaussians.quats.astype(np.float64)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    R = np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], 1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], 1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1),
-    ], 1)  # (N, 3, 3), columns = local axes in world
+    R = quat_wxyz_to_rotmat(gaussians.quats)  # (N, 3, 3), columns = local axes in world
     s = gaussians.log_scales.astype(np.float64)
     order = np.argsort(s, axis=1)
     n = np.take_along_axis(R, order[:, None, :1].repeat(3, 1), 2)[..., 0]
