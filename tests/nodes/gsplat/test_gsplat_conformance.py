@@ -153,10 +153,11 @@ def test_packed_equals_unpacked():
     vis = (m0["radii"] > 0).all(-1)
     assert torch.equal(torch.stack([cam, gid]), torch.stack(vis.nonzero(as_tuple=True)))
     assert torch.equal(m1["radii"], m0["radii"][cam, gid])
-    torch.testing.assert_close(m1["means2d"].grad, m0["means2d"].grad[cam, gid], rtol=0, atol=0)
-    torch.testing.assert_close(m1["means2d"].absgrad, m0["means2d"].absgrad[cam, gid], rtol=0, atol=0)
+    # the workers pull tile chunks dynamically, so per-worker gradient buffers sum in a varying order
+    torch.testing.assert_close(m1["means2d"].grad, m0["means2d"].grad[cam, gid], rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(m1["means2d"].absgrad, m0["means2d"].absgrad[cam, gid], rtol=1e-5, atol=1e-7)
     for k in PARAMS:
-        torch.testing.assert_close(g1[k], g0[k], rtol=1e-6, atol=1e-7)
+        torch.testing.assert_close(g1[k], g0[k], rtol=1e-5, atol=1e-6)
     # absgrad sums |per-pixel gradient|, so it bounds the gradient's magnitude
     assert (m0["means2d"].absgrad >= m0["means2d"].grad.abs() - 1e-6).all()
     assert (m0["means2d"].absgrad[vis] > 0).float().mean() > 0.5
