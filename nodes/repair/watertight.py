@@ -1,47 +1,44 @@
-"""repair.watertight: a closed, two-manifold, outward-oriented surface, checked with manifold3d.
+"""repair.watertight: a closed, two-manifold, outward-oriented surface, or an error naming the failed check.
 
-First the cheap path (pymeshlab): merge duplicates, drop non-manifold faces, close holes, orient. If
-manifold3d still rejects the result, fTetWild (pytetwild) tetrahedralises the input inside an envelope
-and the boundary of the tetrahedral mesh is returned: always closed and manifold, at the envelope's
-accuracy (``tetwild_epsilon`` x bbox diagonal).
+``auto`` tries, in order, and returns the first result that passes every check of ``checks.py``
+(manifold3d, trimesh, one fan per vertex):
+
+1. pymeshlab surgery: merge duplicates, drop faces at non-manifold edges, split pinched vertices, close
+   holes, orient coherently, then outward. Seconds on a 240k-face TSDF mesh.
+2. the same, minus the connected components that still fail a check, when together they hold at most
+   ``max_drop_area_fraction`` of the area (stray triangles and slivers of a TSDF mesh); the warning says
+   how many components, faces and how much area were dropped.
+3. voxel re-meshing (``voxel.py``) of the hole-closed surface: closed and two-manifold by construction,
+   about one voxel (``1/voxel_resolution`` of the bbox diagonal) from the input, decimated back to the
+   input's face count.
+
+``tetwild`` (explicit only: minutes on large meshes) returns the boundary of fTetWild's tetrahedralisation.
+A result that fails any check is never returned: NodeError lists every attempt and what failed.
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
 
-from splatbridge import NodeError, node
+from splatbridge import NodeError, node, progress
 from splatbridge.artifacts import Mesh
 
-from .cleanup import _fix_non_manifold, orient_outward
-from .meshset import arrays, compact, like, require_faces, to_meshset
-from .meshset import meshlab_serialized
+from .checks import _error_name, _manifold_or_status, edge_counts, manifold_status, non_manifold_vertices, watertight_problems  # noqa: F401
+from .cleanup import _areas, _component_labels, _fix_non_manifold, orient_outward
+from .meshset import arrays, compact, like, meshlab_serialized, require_faces, to_meshset
+from .voxel import voxel_remesh
 
-
-def manifold_status(V: np.ndarray, F: np.ndarray) -> str:
-    """'NoError' when manifold3d accepts (V, F) as a closed oriented 2-manifold, else its error name."""
-    import manifold3d as m3
-
-    if len(F) == 0:
-        return "Empty"
-    mm = m3.Mesh(vert_properties=np.asarray(V, np.float32), tri_verts=np.asarray(F, np.uint32))
-    solid = m3.Manifold(mm)
-    st = solid.status()
-    name = getattr(st, "name", str(st).split(".")[-1])
-    if name == "NoError" and solid.is_empty():
-        return "Empty"
-    return name
+OP = "repair.watertight"
 
 
 def is_closed(F: np.ndarray) -> bool:
     """Every edge shared by exactly two faces (trimesh's watertight)."""
-    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return bool(len(F)) and bool(np.all(counts == 2))
+    return bool(len(F)) and edge_counts(F) == (0, 0)
 
 
 @meshlab_serialized
@@ -57,6 +54,41 @@ def _pymeshlab_path(mesh: Mesh, max_hole_edges: int) -> tuple[np.ndarray, np.nda
     V, F = arrays(ms)
     V, F = compact(V, F)
     return V, orient_outward(V, F) if len(F) else F
+
+
+def bad_components(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(component label per face, bool per component: fails a check on its own).
+
+    A component fails when one of its edges is not shared by exactly two faces, two of its faces share
+    a directed edge (inconsistent winding), a vertex of it is pinched, or its volume is not positive."""
+    lab = _component_labels(F, len(V))
+    n_comp = int(lab.max()) + 1
+    a, b = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
+    n = int(F.max()) + 1
+    und, inv, cnt = np.unique(np.minimum(a, b) * n + np.maximum(a, b), return_inverse=True, return_counts=True)
+    _, dinv, dcnt = np.unique(a * n + b, return_inverse=True, return_counts=True)
+    face_bad = ((cnt[inv] != 2) | (dcnt[dinv] != 1)).reshape(-1, 3).any(1)
+    bad = np.zeros(n_comp, bool)
+    bad[lab[face_bad]] = True
+    pinched = np.zeros(len(V), bool)
+    pinched[non_manifold_vertices(F)] = True
+    bad[lab[pinched[F].any(1)]] = True
+    t = V[F]
+    vol6 = np.bincount(lab, weights=np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])), minlength=n_comp)
+    bad |= ~(vol6 > 0)
+    return lab, bad
+
+
+@meshlab_serialized
+def _decimate(V: np.ndarray, F: np.ndarray, target_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=np.asarray(F, np.int32)))
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target_faces), preservetopology=True,
+                                                preserveboundary=True, qualitythr=0.3, optimalplacement=True,
+                                                planarquadric=True, autoclean=True)
+    return arrays(ms)
 
 
 TETWILD_DEBUG_FILE = "__tracked_surface.stl"
@@ -93,30 +125,80 @@ def tet_boundary(V: np.ndarray, F: np.ndarray, epsilon: float, edge_length_fac: 
     return BV, orient_outward(BV, BF)
 
 
-@node("repair.watertight", version="1", requires=("pymeshlab", "manifold3d", "pytetwild"))
+def _warn(message: str) -> None:
+    warnings.warn(f"{OP}: {message}", UserWarning, stacklevel=3)
+
+
+@node("repair.watertight", version="2", requires=("pymeshlab", "manifold3d", "pytetwild", "scikit-image"))
 def watertight(
     mesh: Mesh,
     *,
-    method: Literal["auto", "pymeshlab", "tetwild"] = "auto",
-    max_hole_edges: Annotated[int, Field(gt=2, description="pymeshlab path: close holes up to this many edges")] = 100_000,
+    method: Literal["auto", "pymeshlab", "voxel", "tetwild"] = "auto",
+    max_hole_edges: Annotated[int, Field(gt=2, description="pymeshlab surgery: close holes up to this many edges")] = 100_000,
+    max_drop_area_fraction: Annotated[float, Field(ge=0, lt=1, description="auto/pymeshlab: components still failing a check may be dropped while together below this share of the area (0: never)")] = 0.01,
+    voxel_resolution: Annotated[int, Field(ge=16, le=2048, description="voxel path: bbox diagonal / voxel size")] = 384,
     tetwild_epsilon: Annotated[float, Field(gt=0, lt=0.1, description="fTetWild envelope, fraction of the bbox diagonal")] = 1e-3,
     tetwild_edge_length: Annotated[float, Field(gt=0, lt=1, description="fTetWild ideal edge length, fraction of the bbox diagonal")] = 0.02,
 ) -> Mesh:
-    """Make a closed two-manifold outward-oriented mesh that manifold3d accepts (auto: pymeshlab clean-up,
-    fTetWild boundary if that is not enough). Raises NodeError when neither path yields one."""
-    op = "repair.watertight"
-    require_faces(mesh, op)
-    tried = []
+    """Make a closed, two-manifold, outward-oriented mesh that manifold3d and trimesh both accept (auto:
+    pymeshlab surgery, then minus small failing components, then voxel re-meshing). Raises NodeError
+    naming each failed check when no path yields one; warns when it dropped components."""
+    require_faces(mesh, OP)
+    tried: list[str] = []
+    closed = None  # pymeshlab's hole-closed surface, the voxel path's input when there is one
+
+    def done(V, F, how):
+        problems = watertight_problems(V, F)
+        if not problems:
+            return True
+        tried.append(f"{how}: " + "; ".join(problems))
+        return False
+
     if method in ("auto", "pymeshlab"):
+        progress(1, 3, "pymeshlab surgery")
         V, F = _pymeshlab_path(mesh, max_hole_edges)
-        st = manifold_status(V, F)
-        if st == "NoError":
-            return like(mesh, V, F, op)
-        tried.append(f"pymeshlab clean-up -> manifold3d status {st}")
-    if method in ("auto", "tetwild"):
+        closed = (V, F)
+        if len(F) and done(V, F, "pymeshlab surgery"):
+            return like(mesh, V, F, OP)
+        if not len(F):
+            tried.append("pymeshlab surgery: removed every face")
+        elif max_drop_area_fraction > 0:
+            lab, bad = bad_components(V, F)
+            area = np.bincount(lab, weights=_areas(V, F), minlength=len(bad))
+            share = float(area[bad].sum() / max(area.sum(), 1e-300))
+            keep = ~bad[lab]
+            if bad.any() and not bad.all() and share <= max_drop_area_fraction:
+                V2, F2 = compact(V, F[keep])
+                if done(V2, F2, f"pymeshlab surgery minus {int(bad.sum())} failing component(s)"):
+                    _warn(f"dropped {int(bad.sum())} of {len(bad)} connected component(s) that stayed open or "
+                          f"non-manifold after surgery: {int((~keep).sum())} of {len(F)} faces, {share:.3%} of the area")
+                    return like(mesh, V2, F2, OP)
+            elif bad.any():
+                tried.append(f"pymeshlab surgery: {int(bad.sum())} of {len(bad)} component(s) fail, {share:.3%} of the "
+                             f"area, more than max_drop_area_fraction {max_drop_area_fraction:g}")
+    if method in ("auto", "voxel"):
+        progress(2, 3, "voxel re-meshing")
+        if closed is None:
+            closed = _pymeshlab_path(mesh, max_hole_edges)
+        src = closed if len(closed[1]) else (mesh.vertices, mesh.faces)
+        diag = float(np.linalg.norm(np.ptp(src[0], axis=0)))
+        V, F, info = voxel_remesh(src[0], src[1], voxel=diag / voxel_resolution)
+        if len(F) > max(len(mesh.faces), 1000):
+            V, F = _decimate(V, F, max(len(mesh.faces), 1000))
+            V, F = compact(V, F)
+            F = orient_outward(V, F)
+        if done(V, F, f"voxel re-meshing at {info['voxel']:.4g} {mesh.units}"):
+            if info["solid_fraction"] < 1.5:
+                _warn(f"voxel re-meshing found no enclosed volume (filled/surface voxels {info['solid_fraction']:.2f}): "
+                      "holes wider than 2 voxels let the outside in; the result is a thickened shell of the surface")
+            why = f"surgery could not close the mesh ({' | '.join(tried)})" if tried else "method voxel"
+            _warn(f"{why}; re-meshed from voxels of {info['voxel']:.4g} {mesh.units}")
+            return like(mesh, V, F, OP)
+    if method == "tetwild":
+        progress(2, 3, "fTetWild")
         V, F = tet_boundary(mesh.vertices, mesh.faces, tetwild_epsilon, tetwild_edge_length)
-        st = manifold_status(V, F)
-        if st == "NoError":
-            return like(mesh, V, F, op)
-        tried.append(f"fTetWild boundary -> manifold3d status {st}")
-    raise NodeError(f"{op}: could not make {mesh.summary()} watertight: " + "; ".join(tried))
+        if len(F) and done(V, F, "fTetWild boundary"):
+            return like(mesh, V, F, OP)
+        if not len(F):
+            tried.append("fTetWild boundary: no tetrahedra")
+    raise NodeError(f"{OP}: could not make {mesh.summary()} watertight: " + " | ".join(tried))
