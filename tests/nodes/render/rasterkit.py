@@ -19,6 +19,24 @@ def assert_grad_close(got, want, name, rtol=GRAD_RTOL):
     torch.testing.assert_close(got, want, rtol=rtol, atol=GRAD_ATOL_OF_SCALE * float(want.abs().max()), msg=name)
 
 
+FD_STEP = 1e-2  # float32 kernels: noise ~3e-6 / (2·step) ≈ 2e-4, truncation O(step²) ≈ 1e-4 relative
+FD_RTOL, FD_ATOL = 5e-3, 1e-3
+
+
+def assert_directional_fd(loss, params, names, generator, step=FD_STEP):
+    """Analytic gradients (``params[i].grad``, from the caller's backward) against float64-summed central
+    differences of ``loss(params)`` along one random direction per parameter group."""
+    for i, name in enumerate(names):
+        v = torch.randn(params[i].shape, generator=generator)
+        plus = [p.detach().clone() for p in params]
+        minus = [p.detach().clone() for p in params]
+        plus[i] += step * v
+        minus[i] -= step * v
+        fd = (float(loss(plus)) - float(loss(minus))) / (2 * step)
+        an = float((params[i].grad * v).sum())
+        assert an == pytest.approx(fd, rel=FD_RTOL, abs=FD_ATOL), name
+
+
 @pytest.fixture(autouse=True)
 def always_split(monkeypatch):
     """Small test scenes take the concurrent (2-range) path too (import this fixture into a test module)."""

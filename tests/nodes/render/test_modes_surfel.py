@@ -13,7 +13,7 @@ from splatbridge.nodes.render import autograd as A
 from splatbridge.nodes.render import reference as R
 from splatbridge.nodes.render.autograd import rasterize
 from splatbridge.nodes.render.nodes import render_gaussians
-from rasterkit import always_split, assert_grad_close  # noqa: F401  (always_split is an autouse fixture)
+from rasterkit import always_split, assert_directional_fd, assert_grad_close  # noqa: F401  (always_split: autouse fixture)
 
 ARGS = ("means", "log_scales", "quats", "logit_opacities", "sh")
 W, H = 48, 40
@@ -115,16 +115,7 @@ def test_warp_surfel_gradients_match_central_differences_float32():
 
     params = [s[k].clone().requires_grad_(True) for k in ARGS]
     loss(params).backward()
-    step = 1e-2
-    for i, name in enumerate(ARGS):
-        v = torch.randn(params[i].shape, generator=g)
-        plus = [p.detach().clone() for p in params]
-        minus = [p.detach().clone() for p in params]
-        plus[i] += step * v
-        minus[i] -= step * v
-        fd = (float(loss(plus)) - float(loss(minus))) / (2 * step)
-        an = float((params[i].grad * v).sum())
-        assert an == pytest.approx(fd, rel=5e-3, abs=1e-3), name
+    assert_directional_fd(loss, params, ARGS, g)
 
 
 def test_surfel_early_stop_empty_and_culled_inputs():

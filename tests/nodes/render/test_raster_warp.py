@@ -12,7 +12,7 @@ from splatbridge.nodes.render import autograd as A
 from splatbridge.nodes.render import reference as R
 from splatbridge.nodes.render.autograd import rasterize
 from splatbridge.nodes.render.nodes import render_gaussians
-from rasterkit import always_split, assert_grad_close  # noqa: F401  (always_split is an autouse fixture)
+from rasterkit import always_split, assert_directional_fd, assert_grad_close  # noqa: F401  (always_split: autouse fixture)
 
 ARGS = ("means", "log_scales", "quats", "logit_opacities", "sh")
 W = H = 64
@@ -161,16 +161,7 @@ def test_warp_gradients_match_central_differences_float32():
 
     params = [s[k].clone().requires_grad_(True) for k in ARGS]
     loss(params).backward()
-    step = 1e-2  # float32: noise ~3e-6 / (2·step) ≈ 2e-4, truncation O(step²) ≈ 1e-4 relative
-    for i, name in enumerate(ARGS):
-        v = torch.randn(params[i].shape, generator=g)
-        plus = [p.detach().clone() for p in params]
-        minus = [p.detach().clone() for p in params]
-        plus[i] += step * v
-        minus[i] -= step * v
-        fd = (float(loss(plus)) - float(loss(minus))) / (2 * step)
-        an = float((params[i].grad * v).sum())
-        assert an == pytest.approx(fd, rel=5e-3, abs=1e-3), name
+    assert_directional_fd(loss, params, ARGS, g)
 
 
 def test_gaussian_at_world_point_lands_on_predicted_pixel():

@@ -5,6 +5,7 @@ import pytest
 import trimesh
 
 from splatbridge.artifacts import Mesh
+from splatbridge.nodes.cad import build_template, tessellate
 from splatbridge.nodes.sample import curvature_sample, face_curvature
 from splatbridge.nodes.sample.surface import face_geometry
 
@@ -69,22 +70,8 @@ def test_sphere_mesh_curvature():
     np.testing.assert_allclose(kappa, 0.5, rtol=0.1)
 
 
-def _cad_flanged_shaft():
-    try:
-        from splatbridge.nodes.cad import build_template, tessellate  # the CAD engineer's public entry points
-        return tessellate(build_template("flanged_shaft"), tolerance=0.1)
-    except ImportError:
-        from splatbridge.artifacts import CadModel
-        from splatbridge.nodes.cad.parts import flanged_shaft
-        from splatbridge.nodes.cad.tessellate import tessellate
-        return tessellate(CadModel([flanged_shaft()], ["shaft"], [[0.7, 0.7, 0.7]]), tolerance=0.1)
-
-
 def test_flanged_shaft_cylinders_and_cone():
-    try:
-        mesh = _cad_flanged_shaft()
-    except ImportError as exc:  # pragma: no cover - CAD package not present in this checkout
-        pytest.skip(f"CAD templates unavailable: {exc}")
+    mesh = tessellate(build_template("flanged_shaft"), tolerance=0.1)
     kappa = face_curvature(mesh)
     for i, f in enumerate(mesh.cad_faces):
         if f["type"] == "cylinder":
