@@ -12,6 +12,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -97,8 +98,10 @@ def _timed(fn):
     return run
 
 
-# (Σ, max) of the workers' CPU seconds of every concurrent section since the last reset (benchmarks)
-parallel_log: list[tuple[float, float]] = []
+# (Σ, max) of the workers' CPU seconds of the latest concurrent sections (benchmarks clear it, then read
+# it); bounded, so a long-lived process that renders forever does not grow it
+PARALLEL_LOG_MAX = 4096
+parallel_log: deque[tuple[float, float]] = deque(maxlen=PARALLEL_LOG_MAX)
 
 
 def _run_ranges(fn, ranges):
@@ -290,8 +293,7 @@ class _RasterizeFn(torch.autograd.Function):
         else:
             shared = [_wp(starts), _wp(ends), _wp(ids), _wp(proj.mean2d, wp.vec2), _wp(proj.conic, wp.vec3),
                       _wp(proj.opacity), _wp(proj.cutoff), _wp(proj.colors, wp.vec3), _wp(proj.depth),
-                      _wp(proj.normals, wp.vec3), _wp(part), int(part_id is not None), bg, _wp(scratch_w),
-                      _wp(scratch_done)] + modes
+                      _wp(proj.normals, wp.vec3), _wp(part), int(part_id is not None), bg, _wp(scratch_w)] + modes
             outs = [_wp(out["rgb"], wp.vec3), _wp(out["alpha"]), _wp(out["depth"]), _wp(out["median_depth"]),
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(T_final), _wp(last)]
             comp = K.composite

@@ -42,6 +42,9 @@ FRUSTUM_CLAMP = wp.constant(1.3)
 DEPTH_ALPHA_MIN = wp.constant(1.0e-4)
 PART_ALPHA_MIN = wp.constant(0.5)
 TILE_MARGIN = wp.constant(1.0e-3)  # relative slack of the tile test, so float rounding never loses a pair
+# px of slack on each footprint row/column bound: float32 rounding of mu ± extent is < 1e-3 px below ~8k px,
+# and TILE_MARGIN alone moves the bound by >= ~1e-3 px (conic eigenvalues <= 1/LOWPASS)
+SPAN_SLACK = wp.constant(1.0e-2)
 
 SH_C0 = wp.constant(0.28209479177387814)
 SH_C1 = wp.constant(0.4886025119029199)
@@ -291,15 +294,14 @@ def depth_keys(depth: wp.array(dtype=float), radii: wp.array(dtype=int), keys: w
 #
 # One launch thread per 16×16 tile. It walks the tile's depth-sorted list once; for each Gaussian it visits
 # only the pixels of its footprint (``_row_span``: the exact x-interval of the cut-off ellipse on each pixel
-# row, widened by one pixel) and updates their state in place. Per pixel this is the same front-to-back
+# row, with SPAN_SLACK px of slack; exact since issue 19, no longer widened by a pixel) and updates their state in place. Per pixel this is the same front-to-back
 # order as a per-pixel loop, without evaluating the ~80 % of listed pairs that fall outside the ellipse.
 # Per-pair weight: ``_pair_maha`` + ``_pair_alpha`` (the single place a new splat mode changes).
 
 
 @wp.func
-def _pair_maha(pix: wp.vec2, mu: wp.vec2, q: wp.vec3) -> float:
-    dx = pix[0] - mu[0]
-    dy = pix[1] - mu[1]
+def _pair_maha(dx: float, dy: float, q: wp.vec3) -> float:
+    """dᵀ Q d of d = pixel centre − mean2d."""
     return q[0] * dx * dx + 2.0 * q[1] * dx * dy + q[2] * dy * dy
 
 
@@ -315,26 +317,37 @@ def _pair_alpha(maha: float, o: float) -> float:
 @wp.func
 def _rows_of(mu: wp.vec2, q: wp.vec3, thr: float, y0: int, y1: int) -> wp.vec2i:
     """Pixel rows [r0, r1) of the tile rows [y0, y1) whose centres may lie in dᵀ Q d <= thr."""
-    det = q[0] * q[2] - q[1] * q[1]
+    return _rows_of_det(mu, q, q[0] * q[2] - q[1] * q[1], thr, y0, y1)
+
+
+@wp.func
+def _rows_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, y0: int, y1: int) -> wp.vec2i:
+    """``_rows_of`` with det(Q) given (computed once per Gaussian)."""
     ey = wp.sqrt(thr * q[0] / det)
-    r0 = wp.max(int(wp.ceil(mu[1] - ey - 0.5)) - 1, y0)
-    r1 = wp.min(int(wp.floor(mu[1] + ey - 0.5)) + 2, y1)
+    r0 = wp.max(int(wp.ceil(mu[1] - ey - 0.5 - SPAN_SLACK)), y0)
+    r1 = wp.min(int(wp.floor(mu[1] + ey - 0.5 + SPAN_SLACK)) + 1, y1)
     return wp.vec2i(r0, r1)
 
 
 @wp.func
 def _row_span(mu: wp.vec2, q: wp.vec3, thr: float, py: int, x0: int, x1: int) -> wp.vec2i:
     """Pixel columns [c0, c1) of row ``py`` (clipped to [x0, x1)) whose centres may lie in dᵀ Q d <= thr."""
+    return _row_span_det(mu, q, q[0] * q[2] - q[1] * q[1], 1.0 / q[0], thr, py, x0, x1)
+
+
+@wp.func
+def _row_span_det(mu: wp.vec2, q: wp.vec3, det: float, inv_a: float, thr: float, py: int, x0: int,
+                  x1: int) -> wp.vec2i:
+    """``_row_span`` with det(Q) and 1 / Q₀₀ given (computed once per Gaussian, not per row)."""
     dy = float(py) + 0.5 - mu[1]
-    det = q[0] * q[2] - q[1] * q[1]
     disc = q[0] * thr - det * dy * dy
     if disc < 0.0:
         return wp.vec2i(x0, x0)
     r = wp.sqrt(disc)
-    lo = (-q[1] * dy - r) / q[0]
-    hi = (-q[1] * dy + r) / q[0]
-    c0 = wp.max(int(wp.ceil(mu[0] + lo - 0.5)) - 1, x0)
-    c1 = wp.min(int(wp.floor(mu[0] + hi - 0.5)) + 2, x1)
+    lo = (-q[1] * dy - r) * inv_a
+    hi = (-q[1] * dy + r) * inv_a
+    c0 = wp.max(int(wp.ceil(mu[0] + lo - 0.5 - SPAN_SLACK)), x0)
+    c1 = wp.min(int(wp.floor(mu[0] + hi - 0.5 + SPAN_SLACK)) + 1, x1)
     return wp.vec2i(c0, c1)
 
 
@@ -352,14 +365,17 @@ def composite(
     mean2d: wp.array(dtype=wp.vec2), conic: wp.array(dtype=wp.vec3), opacity: wp.array(dtype=float),
     cutoff: wp.array(dtype=float), colors: wp.array(dtype=wp.vec3), depth: wp.array(dtype=float),
     normals: wp.array(dtype=wp.vec3), part: wp.array(dtype=int), has_part: int, background: wp.vec3,
-    best_w: wp.array(dtype=float), done: wp.array(dtype=int),
+    best_w: wp.array(dtype=float),
     occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
     n_parts: int, part_acc: wp.array(dtype=float),
     out_rgb: wp.array(dtype=wp.vec3), out_alpha: wp.array(dtype=float), out_depth: wp.array(dtype=float),
     out_median: wp.array(dtype=float), out_normal: wp.array(dtype=wp.vec3), out_part: wp.array(dtype=int),
     out_T: wp.array(dtype=float), out_last: wp.array(dtype=int),
 ):
-    """Front-to-back blending of one tile; per pixel stores final T and the end of its used range."""
+    """Front-to-back blending of one tile; per pixel stores final T and the end of its used range.
+
+    A pixel that stopped early (T would fall below T_MIN) is marked by a negative out_T until the tile ends.
+    The Gaussian's attributes are read once per (Gaussian, tile), not per pixel."""
     tile = tile_begin + wp.tid()
     rect = _tile_rect(tile, tiles_x, width, height)
     x0 = rect[0]
@@ -379,7 +395,6 @@ def composite(
             out_part[p] = -1
             out_last[p] = start
             best_w[p] = 0.0
-            done[p] = 0
     n_pix = (x1 - x0) * (y1 - y0)
     n_done = int(0)
     for k in range(start, end):
@@ -389,43 +404,51 @@ def composite(
         mu = mean2d[g]
         q = conic[g]
         o = opacity[g]
+        col = colors[g]
+        zg = depth[g]
+        nrm = normals[g]
+        pg = part[g]
         thr = cutoff[g] * (1.0 + TILE_MARGIN) + TILE_MARGIN
-        rows = _rows_of(mu, q, thr, y0, y1)
+        det = q[0] * q[2] - q[1] * q[1]
+        inv_a = 1.0 / q[0]
+        rows = _rows_of_det(mu, q, det, thr, y0, y1)
         for py in range(rows[0], rows[1]):
-            span = _row_span(mu, q, thr, py, x0, x1)
+            span = _row_span_det(mu, q, det, inv_a, thr, py, x0, x1)
+            dy = float(py) + 0.5 - mu[1]
             for px in range(span[0], span[1]):
                 p = py * width + px
-                if done[p] != 0:
+                T = out_T[p]
+                if T < 0.0:  # stopped early
                     continue
                 if occl != 0:
-                    if depth[g] > mesh_depth[p]:  # behind the mesh surface at this pixel
+                    if zg > mesh_depth[p]:  # behind the mesh surface at this pixel
                         continue
-                alpha = _pair_alpha(_pair_maha(wp.vec2(float(px) + 0.5, float(py) + 0.5), mu, q), o)
+                alpha = _pair_alpha(_pair_maha(float(px) + 0.5 - mu[0], dy, q), o)
                 if alpha == 0.0:
                     continue
-                T = out_T[p]
                 next_T = T * (1.0 - alpha)
                 if next_T < T_MIN:
-                    done[p] = 1
+                    out_T[p] = -T
                     n_done += 1
                     continue
                 w = alpha * T
-                out_rgb[p] += w * colors[g]
-                out_depth[p] += w * depth[g]
-                out_normal[p] += w * normals[g]
+                out_rgb[p] += w * col
+                out_depth[p] += w * zg
+                out_normal[p] += w * nrm
                 if out_median[p] == 0.0 and next_T <= 0.5:
-                    out_median[p] = depth[g]
+                    out_median[p] = zg
                 if w > best_w[p]:
                     best_w[p] = w
-                    out_part[p] = part[g]
+                    out_part[p] = pg
                 if n_parts > 0:
-                    part_acc[part[g] * width * height + p] += w
+                    part_acc[pg * width * height + p] += w
                 out_T[p] = next_T
                 out_last[p] = k + 1
     for py in range(y0, y1):
         for px in range(x0, x1):
             p = py * width + px
-            T = out_T[p]
+            T = wp.abs(out_T[p])
+            out_T[p] = T
             acc = 1.0 - T
             if occl != 0:
                 out_rgb[p] = out_rgb[p] + T * bg_px[p]
@@ -491,15 +514,18 @@ def composite_backward(
         col = colors[g]
         z = depth[g]
         thr = cutoff[g] * (1.0 + TILE_MARGIN) + TILE_MARGIN
+        det = q[0] * q[2] - q[1] * q[1]
+        inv_a = 1.0 / q[0]
         a_mu = wp.vec2(0.0)
         a_q = wp.vec3(0.0)
         a_o = float(0.0)
         a_c = wp.vec3(0.0)
         a_z = float(0.0)
         touched = int(0)
-        rows = _rows_of(mu, q, thr, y0, y1)
+        rows = _rows_of_det(mu, q, det, thr, y0, y1)
         for py in range(rows[0], rows[1]):
-            span = _row_span(mu, q, thr, py, x0, x1)
+            span = _row_span_det(mu, q, det, inv_a, thr, py, x0, x1)
+            dy = float(py) + 0.5 - mu[1]
             for px in range(span[0], span[1]):
                 p = py * width + px
                 if k >= out_last[p]:
@@ -508,10 +534,9 @@ def composite_backward(
                     if z > mesh_depth[p]:
                         continue
                 dx = float(px) + 0.5 - mu[0]
-                dy = float(py) + 0.5 - mu[1]
-                maha = q[0] * dx * dx + 2.0 * q[1] * dx * dy + q[2] * dy * dy
-                alpha = _pair_alpha(maha, o)
-                if alpha == 0.0:
+                G = wp.exp(-0.5 * _pair_maha(dx, dy, q))  # the same α as the forward's _pair_alpha, one exp
+                alpha = wp.min(ALPHA_MAX, o * G)
+                if alpha < ALPHA_MIN:
                     continue
                 touched = 1
                 one_minus = 1.0 - alpha
@@ -525,7 +550,6 @@ def composite_backward(
                 run_T[p] = T
                 a_c += w * gc
                 a_z += w * g_z[p]
-                G = wp.exp(-0.5 * maha)
                 if o * G < ALPHA_MAX:
                     a_o += v_a * G
                     v_m = -0.5 * alpha * v_a
