@@ -24,9 +24,5 @@ except ImportError:  # pragma: no cover
 # chunk"). Loading it here, at registry discovery, avoids that. tests/engine/test_native_threads.py guards it.
 import pymeshlab as _pymeshlab  # noqa: E402,F401
 
-# torch's intra-op threads busy-wait and fight the Warp kernels' own threads on small machines (the fit
-# ran 10x slower, rendering 8 views 100x slower with torch's default threads on 2 cores). The heavy work
-# is in Warp; torch only glues. SPLATBRIDGE_TORCH_THREADS overrides.
-import torch as _torch  # noqa: E402
-
-_torch.set_num_threads(int(_os.environ.get("SPLATBRIDGE_TORCH_THREADS", "1")))
+# torch's intra-op thread count is process state: the runner sets it on the main thread for a run
+# (splatbridge.runner.torch_threads, SPLATBRIDGE_TORCH_THREADS, default 1); importing nodes never changes it.

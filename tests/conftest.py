@@ -7,6 +7,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config):
+    """Tests call node functions directly, outside the runner: give torch the runner's thread count once,
+    on the main thread (importing splatbridge.nodes no longer sets it for the process)."""
+    import torch
+
+    from splatbridge.runner import torch_threads
+
+    torch.set_num_threads(torch_threads())
 ENGINE_TESTS = Path(__file__).parent / "engine"
 
 
