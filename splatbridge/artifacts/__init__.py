@@ -11,10 +11,12 @@ One module per artifact type, its file format beside it (docs/architecture.md):
   ``report`` (Report, HTML + PNG), ``cad`` (CadModel and BRep, STEP)
 
 ``from splatbridge.artifacts import Mesh`` works for every type: the names below are imported on first
-use, so importing the package (as the engine does) loads the base only.
+use (all type modules at once), so importing the package, as the engine does, loads the base only.
 """
 
 from __future__ import annotations
+
+import sys
 
 from .artifact import ARTIFACT_TYPES, Artifact, digest_files, load_npz, read_json, register_artifact, save_npz, write_json
 
@@ -33,50 +35,24 @@ _EXPORTS = {
     "Report": "report",
     "CadModel": "cad", "BRep": "cad",
 }
-# built-in artifact kind -> its module (the cache may load a kind before any node imported its type)
-_KINDS = {
-    "mesh": "mesh", "surface_samples": "samples", "gaussians": "gaussians", "cameras": "cameras",
-    "render_set": "renderset", "volume": "volume", "primitives": "primitives", "metrics": "metrics",
-    "report": "report", "cad_model": "cad", "brep": "cad",
-}
+# built-in artifact kinds (the cache may load a kind before any node imported its type)
+_KINDS = frozenset({"mesh", "surface_samples", "gaussians", "cameras", "render_set", "volume", "primitives",
+                    "metrics", "report", "cad_model", "brep"})
 
 
-def _module(name: str):
-    # one literal import per module, so the cache's code hasher (splatbridge/cache.py) can follow them
-    if name == "mesh":
-        from . import mesh as m
-    elif name == "samples":
-        from . import samples as m
-    elif name == "gaussians":
-        from . import gaussians as m
-    elif name == "sh":
-        from . import sh as m
-    elif name == "frames":
-        from . import frames as m
-    elif name == "cameras":
-        from . import cameras as m
-    elif name == "renderset":
-        from . import renderset as m
-    elif name == "volume":
-        from . import volume as m
-    elif name == "primitives":
-        from . import primitives as m
-    elif name == "metrics":
-        from . import metrics as m
-    elif name == "report":
-        from . import report as m
-    elif name == "cad":
-        from . import cad as m
-    else:  # pragma: no cover - _EXPORTS / _KINDS name only the modules above
-        raise ImportError(f"splatbridge.artifacts has no module {name!r}")
-    return m
+def _load_types() -> None:
+    # one literal import of every type module (they are light: numpy, and plyfile / PIL / OCP only inside
+    # save and load), so the cache's code hasher (splatbridge/cache.py) sees each of them
+    from . import (cad, cameras, frames, gaussians, mesh, metrics, primitives, renderset,  # noqa: F401
+                   report, samples, sh, volume)
 
 
 def __getattr__(name: str):
     where = _EXPORTS.get(name)
     if where is None:
         raise AttributeError(f"module 'splatbridge.artifacts' has no attribute {name!r}")
-    value = getattr(_module(where), name)
+    _load_types()
+    value = getattr(sys.modules[f"{__name__}.{where}"], name)
     globals()[name] = value
     return value
 
@@ -87,7 +63,7 @@ def __dir__():
 
 def _load_kind(kind: str) -> None:
     if kind in _KINDS:
-        _module(_KINDS[kind])
+        _load_types()
 
 
 ARTIFACT_TYPES.loader = _load_kind

@@ -93,7 +93,7 @@ def digest_files(cls: type[Artifact], directory: Path, files: list[str]) -> str:
 
 
 def register_artifact(cls: type[Artifact]) -> None:
-    other = ARTIFACT_TYPES.get(cls.kind)
+    other = dict.get(ARTIFACT_TYPES, cls.kind)  # no loader here: this runs while a type module imports
     if other is not None and other is not cls and other.__qualname__ != cls.__qualname__:
         from ..errors import PluginError
 

@@ -13,6 +13,7 @@ from .. import cad_io
 from ..errors import InputError
 from .artifact import Artifact, read_json, write_json
 
+
 def _strip_step_header(data: bytes) -> bytes:
     """STEP headers carry a timestamp and the writer's name: drop FILE_NAME for the digest."""
     out, skip = [], False
@@ -26,8 +27,16 @@ def _strip_step_header(data: bytes) -> bytes:
     return b"\n".join(out)
 
 
+class _StepArtifact(Artifact):
+    """An artifact saved as STEP: its digest ignores the STEP header's timestamp and writer name."""
+
+    @classmethod
+    def canonical_bytes(cls, name: str, data: bytes) -> bytes:
+        return _strip_step_header(data) if name.endswith(".step") else data
+
+
 @dataclass(eq=False)
-class CadModel(Artifact):
+class CadModel(_StepArtifact):
     """A B-rep assembly: one solid per labelled part.
 
     parts : list of build123d shapes (Solid/Compound), in occurrence order (o1.1, o1.2 ...)
@@ -49,10 +58,6 @@ class CadModel(Artifact):
             raise InputError(f"CadModel: {len(self.parts)} parts, {len(self.labels)} labels, {len(self.colors)} colours")
         if len(set(self.labels)) != len(self.labels):
             raise InputError(f"CadModel: part labels must be unique, got {self.labels}")
-
-    @classmethod
-    def canonical_bytes(cls, name: str, data: bytes) -> bytes:
-        return _strip_step_header(data) if name.endswith(".step") else data
 
     def summary(self) -> str:
         return f"CadModel({self.name}, parts={len(self.parts)})"
@@ -91,16 +96,12 @@ def read_step_assembly(path) -> CadModel:
 
 
 @dataclass(eq=False)
-class BRep(Artifact):
+class BRep(_StepArtifact):
     """A reverse-engineered B-rep (solid or sewn shell) as STEP, with how it was built."""
 
     kind: ClassVar[str] = "brep"
     shape: Any  # build123d Shape
     info: dict = field(default_factory=dict)  # is_solid, is_valid, n_faces, face_types, why_not_solid ...
-
-    @classmethod
-    def canonical_bytes(cls, name: str, data: bytes) -> bytes:
-        return _strip_step_header(data) if name.endswith(".step") else data
 
     def summary(self) -> str:
         return f"BRep(faces={self.info.get('n_faces')}, solid={self.info.get('is_solid')})"

@@ -13,7 +13,7 @@ from splatbridge.nodes.render import autograd as A
 from splatbridge.nodes.render import reference as R
 from splatbridge.nodes.render.autograd import rasterize
 from splatbridge.nodes.render.nodes import render_gaussians
-from rasterkit import always_split, assert_directional_fd, assert_grad_close  # noqa: F401  (always_split: autouse fixture)
+from rasterkit import always_split, assert_directional_fd, assert_grad_close, fd_scene  # noqa: F401  (autouse fixture)
 
 ARGS = ("means", "log_scales", "quats", "logit_opacities", "sh")
 W, H = 48, 40
@@ -100,12 +100,7 @@ def test_dense_surfel_gradient_matches_finite_differences():
 
 def test_warp_surfel_gradients_match_central_differences_float32():
     # wide disks (σ ≈ 20-30 px) and moderate opacities: no cut-off inside the 24×20 image for a float32 step
-    s = R.random_scene(6, sh_degree=1, seed=4, z_range=(2.0, 3.0), scale_range=(0.9, 1.2))
-    s["logit_opacities"].clamp_(-1.0, 1.0)
-    w, h = 24, 20
-    w2c = R.look_at_w2c((0.1, -0.2, -0.3), (0.0, 0.0, 2.5), up=(0, -1, 0))
-    K = R.intrinsics_from_fov(w, h, 60.0)
-    g = torch.Generator().manual_seed(0)
+    s, w2c, K, w, h, g = fd_scene(6, scale_range=(0.9, 1.2))
     cot = {k: torch.randn(h, w, *d, generator=g) for k, d in (("rgb", (3,)), ("alpha", ()), ("depth", ()),
                                                             ("normal", (3,)), ("distortion", ()))}
 

@@ -12,7 +12,7 @@ from splatbridge.nodes.render import autograd as A
 from splatbridge.nodes.render import reference as R
 from splatbridge.nodes.render.autograd import rasterize
 from splatbridge.nodes.render.nodes import render_gaussians
-from rasterkit import always_split, assert_directional_fd, assert_grad_close  # noqa: F401  (always_split: autouse fixture)
+from rasterkit import always_split, assert_directional_fd, assert_grad_close, fd_scene  # noqa: F401  (autouse fixture)
 
 ARGS = ("means", "log_scales", "quats", "logit_opacities", "sh")
 W = H = 64
@@ -146,12 +146,7 @@ def test_backward_matches_reference_autograd(deg):
 def test_warp_gradients_match_central_differences_float32():
     # wide Gaussians (σ ≈ 30 px) so no 3σ / 1/255 / T-floor discontinuity lies inside the 24×20 image:
     # a float32 step must not flip pairs, which it would for small splats
-    s = R.random_scene(8, sh_degree=1, seed=4, z_range=(2.0, 3.0), scale_range=(1.2, 1.5))
-    s["logit_opacities"].clamp_(-1.0, 1.0)
-    w, h = 24, 20
-    w2c = R.look_at_w2c((0.1, -0.2, -0.3), (0.0, 0.0, 2.5), up=(0, -1, 0))
-    K = R.intrinsics_from_fov(w, h, 60.0)
-    g = torch.Generator().manual_seed(0)
+    s, w2c, K, w, h, g = fd_scene(8, scale_range=(1.2, 1.5))
     cot = (torch.randn(h, w, 3, generator=g), torch.randn(h, w, generator=g), torch.randn(h, w, generator=g))
 
     def loss(params):
