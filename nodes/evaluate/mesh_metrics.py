@@ -68,16 +68,15 @@ def topology(V: np.ndarray, F: np.ndarray) -> dict[str, float]:
     pymeshlab's topological measures.
     """
     import pymeshlab
+    import trimesh
 
     out: dict[str, float] = {}
     if len(F) == 0:
         return {"watertight": False, "winding_consistent": False, "manifold": False, "euler": 0, "genus": -1, "components": 0,
                 "boundary_edges": 0, "non_manifold_edges": 0, "non_manifold_vertices": 0, "holes": 0}
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    und = np.sort(e, axis=1)
-    _, counts = np.unique(und, axis=0, return_counts=True)
     directed = np.unique(e, axis=0)
-    closed = bool(np.all(counts == 2))
+    closed = bool(trimesh.Trimesh(V, F, process=False).is_watertight)
     # consistently oriented: no directed edge appears twice
     oriented = len(directed) == len(e)
     out["watertight"] = closed
