@@ -386,54 +386,6 @@ class Manifest:
         return self.__dict__.copy()
 
     @property
-    def verify(self, quarantine: bool = True) -> dict:
-        """Re-hash every blob and check every manifest against its blobs.
-
-        A blob whose content does not match its name, and every entry whose manifest is unreadable or
-        references a missing or corrupt blob, is moved under ``<root>/quarantine/`` (kept for
-        inspection, never served again). Returns {blobs, entries, corrupt_blobs: [sha], broken_entries:
-        [{key, op, reason}], quarantine: path}.
-        """
-        qdir = self.root / "quarantine"
-        bad_blobs: list[str] = []
-        for p in sorted(self.blobs.iterdir()):
-            if not p.is_file() or p.name.endswith(".tmp") or p.name.startswith("."):
-                continue
-            if _sha256_file(p) != p.name:
-                bad_blobs.append(p.name)
-        n_blobs = sum(1 for p in self.blobs.iterdir() if p.is_file())
-        broken: list[dict] = []
-        n_entries = 0
-        bad = set(bad_blobs)
-        for p in sorted(self.keys.glob("*.json")):
-            n_entries += 1
-            key = p.stem
-            try:
-                m = Manifest(**json.loads(p.read_bytes()))
-            except (json.JSONDecodeError, TypeError, UnicodeDecodeError) as exc:
-                broken.append({"key": key, "op": "?", "reason": f"unreadable manifest ({type(exc).__name__})"})
-                continue
-            for name, sha in sorted(m.files.items()):
-                blob = self.blobs / sha
-                if sha in bad:
-                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' is corrupt ({sha[:12]})"})
-                    break
-                if not blob.is_file():
-                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' is missing ({sha[:12]})"})
-                    break
-                if blob.stat().st_size != m.sizes.get(name, -1):
-                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' has the wrong size"})
-                    break
-        if quarantine and (bad_blobs or broken):
-            (qdir / "blobs").mkdir(parents=True, exist_ok=True)
-            (qdir / "keys").mkdir(parents=True, exist_ok=True)
-            for sha in bad_blobs:
-                _move(self.blobs / sha, qdir / "blobs" / sha)
-            for e in broken:
-                _move(self.keys / f"{e['key']}.json", qdir / "keys" / f"{e['key']}.json")
-        return {"blobs": n_blobs, "entries": n_entries, "corrupt_blobs": bad_blobs, "broken_entries": broken,
-                "quarantine": str(qdir)}
-
     def size(self) -> int:
         return sum(self.sizes.values())
 
@@ -575,6 +527,54 @@ class Cache:
             except (json.JSONDecodeError, TypeError, OSError, UnicodeDecodeError):
                 continue
         return sorted(out, key=lambda m: m.created)
+
+    def verify(self, quarantine: bool = True) -> dict:
+        """Re-hash every blob and check every manifest against its blobs.
+
+        A blob whose content does not match its name, and every entry whose manifest is unreadable or
+        references a missing or corrupt blob, is moved under ``<root>/quarantine/`` (kept for
+        inspection, never served again). Returns {blobs, entries, corrupt_blobs: [sha], broken_entries:
+        [{key, op, reason}], quarantine: path}.
+        """
+        qdir = self.root / "quarantine"
+        bad_blobs: list[str] = []
+        for p in sorted(self.blobs.iterdir()):
+            if not p.is_file() or p.name.endswith(".tmp") or p.name.startswith("."):
+                continue
+            if _sha256_file(p) != p.name:
+                bad_blobs.append(p.name)
+        n_blobs = sum(1 for p in self.blobs.iterdir() if p.is_file())
+        broken: list[dict] = []
+        n_entries = 0
+        bad = set(bad_blobs)
+        for p in sorted(self.keys.glob("*.json")):
+            n_entries += 1
+            key = p.stem
+            try:
+                m = Manifest(**json.loads(p.read_bytes()))
+            except (json.JSONDecodeError, TypeError, UnicodeDecodeError) as exc:
+                broken.append({"key": key, "op": "?", "reason": f"unreadable manifest ({type(exc).__name__})"})
+                continue
+            for name, sha in sorted(m.files.items()):
+                blob = self.blobs / sha
+                if sha in bad:
+                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' is corrupt ({sha[:12]})"})
+                    break
+                if not blob.is_file():
+                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' is missing ({sha[:12]})"})
+                    break
+                if blob.stat().st_size != m.sizes.get(name, -1):
+                    broken.append({"key": key, "op": m.op, "reason": f"blob for '{name}' has the wrong size"})
+                    break
+        if quarantine and (bad_blobs or broken):
+            (qdir / "blobs").mkdir(parents=True, exist_ok=True)
+            (qdir / "keys").mkdir(parents=True, exist_ok=True)
+            for sha in bad_blobs:
+                _move(self.blobs / sha, qdir / "blobs" / sha)
+            for e in broken:
+                _move(self.keys / f"{e['key']}.json", qdir / "keys" / f"{e['key']}.json")
+        return {"blobs": n_blobs, "entries": n_entries, "corrupt_blobs": bad_blobs, "broken_entries": broken,
+                "quarantine": str(qdir)}
 
     def size(self) -> int:
         return sum(p.stat().st_size for p in self.blobs.iterdir() if p.is_file())
