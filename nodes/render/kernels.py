@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from splatbridge.artifacts import sh
+
 wp.init()
 
 TILE = 16
@@ -46,20 +48,10 @@ TILE_MARGIN = wp.constant(1.0e-3)  # relative slack of the tile test, so float r
 # and TILE_MARGIN alone moves the bound by >= ~1e-3 px (conic eigenvalues <= 1/LOWPASS)
 SPAN_SLACK = wp.constant(1.0e-2)
 
-SH_C0 = wp.constant(0.28209479177387814)
-SH_C1 = wp.constant(0.4886025119029199)
-C2_0 = wp.constant(1.0925484305920792)
-C2_1 = wp.constant(-1.0925484305920792)
-C2_2 = wp.constant(0.31539156525252005)
-C2_3 = wp.constant(-1.0925484305920792)
-C2_4 = wp.constant(0.5462742152960396)
-C3_0 = wp.constant(-0.5900435899266435)
-C3_1 = wp.constant(2.890611442640554)
-C3_2 = wp.constant(-0.4570457994644658)
-C3_3 = wp.constant(0.3731763325901154)
-C3_4 = wp.constant(-0.4570457994644658)
-C3_5 = wp.constant(1.445305721320277)
-C3_6 = wp.constant(-0.5900435899266435)
+SH_C0 = wp.constant(sh.SH_C0)  # the INRIA basis constants, from splatbridge.artifacts.sh
+SH_C1 = wp.constant(sh.SH_C1)
+C2_0, C2_1, C2_2, C2_3, C2_4 = (wp.constant(c) for c in sh.SH_C2)
+C3_0, C3_1, C3_2, C3_3, C3_4, C3_5, C3_6 = (wp.constant(c) for c in sh.SH_C3)
 
 
 # --------------------------------------------------------------------------------------------------
