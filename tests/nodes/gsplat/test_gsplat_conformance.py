@@ -18,17 +18,17 @@ from splatbridge.gsplat.projection import fully_fused_projection, quat_scale_to_
 PARAMS = ("means", "quats", "scales", "opacities", "colors")
 
 
-def _leaves(scene, dtype):
-    return {k: (v.to(dtype).clone().requires_grad_(True) if k in PARAMS else
+def _leaves(scene, dtype, params=PARAMS):
+    return {k: (v.to(dtype).clone().requires_grad_(True) if k in params else
                 (v.to(dtype) if isinstance(v, torch.Tensor) else v)) for k, v in scene.items()}
 
 
-def _run_both(G, scene, seed=1, **kw):
+def _run_both(G, scene, seed=1, params=PARAMS, **kw):
     """Our rasterization (float32) and the reference (float64) on the same scene, with gradients of one random
     linear loss of colours and alphas; returns (ours, ref) each as (colors, alphas, meta, grads, means2d grad)."""
     out = []
     for fn, dtype in ((rasterization, torch.float32), (reference_rasterization, torch.float64)):
-        s = _leaves(scene, dtype)
+        s = _leaves(scene, dtype, params)
         extra = {"packed": False} if fn is rasterization else {}
         bg = kw.get("backgrounds")
         kw_d = dict(kw, backgrounds=None if bg is None else bg.to(dtype))
@@ -38,7 +38,7 @@ def _run_both(G, scene, seed=1, **kw):
         v_c = torch.randn(rc.shape, generator=g, dtype=torch.float64).to(dtype)
         v_a = torch.randn(ra.shape, generator=g, dtype=torch.float64).to(dtype)
         ((rc * v_c).sum() + (ra * v_a).sum()).backward()
-        out.append((rc.detach(), ra.detach(), meta, {k: s[k].grad for k in PARAMS}, meta["means2d"].grad))
+        out.append((rc.detach(), ra.detach(), meta, {k: s[k].grad for k in params}, meta["means2d"].grad))
     return out
 
 
@@ -52,7 +52,7 @@ def _check(ours, ref, visible_frac_min=0.5):
     vis = (meta_r["radii"] > 0).all(-1)
     assert vis.float().mean() > visible_frac_min and (~vis).any(), "scene should have visible and culled Gaussians"
     assert_grad_close(g2d[vis], g2d_r[vis], "means2d.grad")
-    for k in PARAMS:
+    for k in grads_r:
         if grads_r[k] is None:  # colours are unused in "D"/"ED"
             assert grads[k] is None or not grads[k].any(), k
             continue
@@ -106,10 +106,11 @@ def test_rgb_colours_alphas_gradients(gsplat_on_cpu, rasterize_mode):
 
 
 def test_sh_degree3_backgrounds_expected_depth(gsplat_on_cpu):
-    """SH colours (degree 3, view-dependent per camera), backgrounds, RGB+ED."""
+    """SH colours (degree 3, view-dependent per camera), backgrounds, RGB+ED; gradients to viewmats too."""
     s = random_scene(seed=5, sh_degree=3)
     bg = torch.tensor([[0.2, 0.5, 0.9], [1.0, 0.0, 0.3]])
-    ours, ref = _run_both(gsplat_on_cpu, s, sh_degree=3, backgrounds=bg, render_mode="RGB+ED")
+    ours, ref = _run_both(gsplat_on_cpu, s, params=PARAMS + ("viewmats",), sh_degree=3, backgrounds=bg,
+                          render_mode="RGB+ED")
     assert ours[0].shape[-1] == 4
     _check(ours, ref)
 
@@ -161,3 +162,14 @@ def test_packed_equals_unpacked():
     # absgrad sums |per-pixel gradient|, so it bounds the gradient's magnitude
     assert (m0["means2d"].absgrad >= m0["means2d"].grad.abs() - 1e-6).all()
     assert (m0["means2d"].absgrad[vis] > 0).float().mean() > 0.5
+
+
+def test_tile_size_does_not_change_the_image():
+    """Every pixel a Gaussian reaches with α >= 1/255 lies in its radius box, whatever the tile size."""
+    s = random_scene(seed=17)
+    rc16, ra16, _ = rasterization(**s, packed=False)
+    for tile_size in (8, 32):
+        rc, ra, meta = rasterization(**s, packed=False, tile_size=tile_size)
+        assert meta["tile_width"] == -(-s["width"] // tile_size)
+        torch.testing.assert_close(rc, rc16, rtol=0, atol=0)
+        torch.testing.assert_close(ra, ra16, rtol=0, atol=0)
