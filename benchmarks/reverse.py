@@ -52,8 +52,8 @@ def _parse_cgal_fields(text: str) -> tuple[str, dict]:
     t = text.split()[1]
     if t == "plane":
         m = re.search(r"\(([^)]*)\)x - (\S+)= 0", text)
-        n = _vec(m.group(1))
-        return t, {"normal": n, "d": -float(m.group(2))}
+        n = _vec(m.group(1))  # the binding prints n·x + d as '(n)x - d' with d's own sign (checked on inliers)
+        return t, {"normal": n, "d": float(m.group(2))}
     kv = {k: v for k, v in re.findall(r"(\w+):\s*(\([^)]*\)|[-+\d.eE]+)", text)}
     if t == "sphere":
         return t, {"center": _vec(kv["center"]), "radius": float(kv["radius"])}
@@ -69,7 +69,7 @@ def _parse_cgal_fields(text: str) -> tuple[str, dict]:
     return t, {}
 
 
-def run_cgal(samples, eps, ceps, min_points):
+def run_cgal(samples, eps, ceps, min_points, normal_threshold=0.9):
     from CGAL.CGAL_Kernel import Point_3, Vector_3
     from CGAL.CGAL_Point_set_3 import Point_set_3
     from CGAL.CGAL_Shape_detection import efficient_RANSAC
@@ -82,7 +82,7 @@ def run_cgal(samples, eps, ceps, min_points):
     shape_map = ps.add_int_map("shape")
     t0 = time.perf_counter()
     shapes = efficient_RANSAC(ps, shape_map, min_points=int(min_points), epsilon=eps, cluster_epsilon=ceps,
-                              normal_threshold=0.9, probability=0.05, planes=True, cylinders=True,
+                              normal_threshold=normal_threshold, probability=0.05, planes=True, cylinders=True,
                               spheres=True, cones=True, tori=True)
     dt = time.perf_counter() - t0
     lab = np.array([shape_map.get(i) for i in ps.indices()])
@@ -151,11 +151,207 @@ def _fmt(v):
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else (f"{v:.3g}" if isinstance(v, float) else str(v))
 
 
+# ---------------------------------------------------------------------------------------------- held-out parts
+
+# The held-out set: part families the method was not developed on (nodes/cad/part_families.py), drawn from
+# this seed, which was never used while developing (development used other seeds). Parts 0..N/2-1 are the
+# tuning half, N/2..N-1 the held-out half; each family appears equally often in both halves.
+HELDOUT_SEED = 20261217
+HELDOUT_PARTS = 32
+TYPE_ORDER = ["plane", "sphere", "cylinder", "cone", "torus", "bspline", "other"]
+PRED_ORDER = ["plane", "sphere", "cylinder", "cone", "torus", "none"]
+
+
+def _flat_params(it):
+    from splatbridge.nodes.reverse import shapes
+
+    if it["type"] not in shapes.TYPES:
+        return None
+    try:
+        p = shapes.from_dict(it["type"], it["params"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return p if np.all(np.isfinite(p)) else None
+
+
+def surface_chamfer(prim: Primitives, samples, reference_points: np.ndarray) -> float:
+    """Chamfer-L1 (½ accuracy + ½ completeness, unsquared) between the fitted surfaces and the CAD surface,
+    free of the sampling's own spacing: accuracy = each inlier's distance to its primitive (the inliers lie on
+    the CAD tessellation); completeness = for each point of an independent sampling of the CAD surface, the
+    distance to the primitive owning its nearest sample when that sample is within 3 spacings, else to the
+    nearest fitted surface point (inliers projected onto their primitive): unexplained area counts."""
+    from scipy.spatial import cKDTree
+
+    from splatbridge.nodes.reverse import shapes
+
+    X = samples.points
+    owner = np.full(len(X), -1)
+    acc, Y, prm = [], [], []
+    for k, it in enumerate(prim.items):
+        p = _flat_params(it)
+        prm.append(p)
+        idx = np.asarray(it["inliers"], np.int64)
+        if p is None or not len(idx):
+            continue
+        t = it["type"]
+        proj = shapes.project(t, p, X[idx])
+        if t == "cone":  # CGAL's cone axis sign is not documented: take the nappe that fits
+            q = p.copy()
+            q[3:6] *= -1
+            proj2 = shapes.project(t, q, X[idx])
+            if np.linalg.norm(proj2 - X[idx], axis=1).mean() < np.linalg.norm(proj - X[idx], axis=1).mean():
+                proj, prm[k] = proj2, q
+        owner[idx] = k
+        acc.append(np.linalg.norm(proj - X[idx], axis=1))
+        Y.append(proj)
+    if not Y:
+        return float("inf")
+    acc, Y = np.concatenate(acc), np.concatenate(Y)
+    tree = cKDTree(X)
+    spacing = float(np.median(tree.query(X[::max(1, len(X) // 4000)], 2)[0][:, 1]))
+    d, j = tree.query(reference_points)
+    comp = cKDTree(Y).query(reference_points)[0]
+    near = (d <= 3 * spacing) & (owner[j] >= 0)
+    for k in np.unique(owner[j[near]]):
+        sel = np.flatnonzero(near & (owner[j] == k))
+        Q = reference_points[sel]
+        dk, _ = shapes.distances(prim.items[k]["type"], prm[k][None], Q, np.tile([0, 0, 1.0], (len(Q), 1)))
+        comp[sel] = np.minimum(comp[sel], dk[0])
+    return 0.5 * float(acc.mean() + comp.mean())
+
+
+def confusion(rows: list[dict]) -> dict:
+    """Area-weighted (CAD type, predicted type) -> area from evaluate.primitives' face table."""
+    out: dict = {}
+    for r in rows:
+        key = (r["type"], r["pred"] or "none")
+        out[key] = out.get(key, 0.0) + r["area"]
+    return out
+
+
+def heldout_parts(indices, n_samples: int, peers: dict, brep: bool = False) -> list[dict]:
+    """Run ours and CGAL on each part in ``indices`` of the held-out set; one result row per (part, method)."""
+    from splatbridge.artifacts import CadModel
+    from splatbridge.nodes.cad import tessellate
+    from splatbridge.nodes.cad.part_families import generate_part
+    from splatbridge.nodes.evaluate.primitive_metrics import _tri_points
+    from splatbridge.nodes.reverse.prefilter import mesh_samples
+    from splatbridge.nodes.reverse.primitives import resolve_parameters
+
+    rows = []
+    for i in indices:
+        name, solid, _ = generate_part(HELDOUT_SEED, i)
+        mesh = tessellate(CadModel([solid], [name], [[0.6, 0.6, 0.6]], name=name))
+        s = mesh_samples(mesh, n=n_samples, seed=0)
+        diag = float(np.linalg.norm(mesh.vertices.max(0) - mesh.vertices.min(0)))
+        ref = _tri_points(mesh.vertices[mesh.faces], max(2 * n_samples, 20000), 12345)
+        runs = {}
+        t0 = time.perf_counter()
+        runs["splatbridge"] = (ours(s, seed=0), time.perf_counter() - t0)
+        eps, ceps, n_min, cos_min = resolve_parameters(s.points, None, None, None, s.normals, None)
+        if "cgal" in peers:
+            runs["cgal"] = run_cgal(s, eps, ceps, n_min, cos_min)
+        for mth, (prim, dt) in runs.items():
+            m = evaluate_primitives(prim, s, mesh)
+            row = {"part": name, "index": i, "method": mth, "accuracy": m["type_accuracy_area"],
+                   "radius_err_pct": m["radius_err_pct_mean"], "axis_err_deg": m["axis_err_deg_mean"],
+                   "chamfer_pct": 100 * surface_chamfer(prim, s, ref) / diag, "n_shapes": len(prim.items),
+                   "n_faces": m["n_cad_faces"], "seconds": dt, "confusion": confusion(m.tables["faces"])}
+            if brep and mth == "splatbridge":
+                row.update(_brep_row(prim, s, mesh, diag))
+            rows.append(row)
+            print({k: v for k, v in row.items() if k != "confusion"}, flush=True)
+    return rows
+
+
+def _brep_row(prim, s, mesh, diag) -> dict:
+    from splatbridge.nodes.evaluate.primitive_metrics import brep as evaluate_brep
+    from splatbridge.nodes.reverse.brep import brep as reverse_brep
+
+    t0 = time.perf_counter()
+    try:
+        b = reverse_brep(prim, s)
+        e = evaluate_brep(b, mesh)
+    except Exception as exc:  # noqa: BLE001  (report the failure in the table, keep benchmarking)
+        return {"brep_error": f"{type(exc).__name__}: {exc}"[:120], "brep_seconds": time.perf_counter() - t0}
+    return {"brep_chamfer_pct": 100 * e["chamfer_l1"] / diag, "brep_solid": bool(e["is_solid"]),
+            "brep_valid": bool(e["is_valid"]), "brep_free_edges": int(b.info.get("free_edges", -1)),
+            "brep_seconds": time.perf_counter() - t0}
+
+
+def heldout_report(rows: list[dict], halves: dict, n_samples: int, peers: dict) -> list[str]:
+    lines = [f"## reverse: held-out part families ({n_samples} samples per part, seed {HELDOUT_SEED})", "",
+             f"{HELDOUT_PARTS} parts from `nodes/cad/part_families.py` (elbows, countersunk plates, blocks with every edge "
+             "filleted or chamfered, slotted plates, bossed plates, revolved profiles, thin-walled cups, blocks with "
+             "small-hole patterns), dimensions drawn from the seed above. Parts 0–15 are the tuning half, 16–31 the "
+             "held-out half (two of each family per half). Pipeline at defaults: cad.tessellate → reverse.mesh_samples → "
+             "reverse.primitives; CGAL gets the same points, ε, cluster ε and min points in the same process. Accuracy: "
+             "area-weighted type accuracy (evaluate.primitives). Chamfer: Chamfer-L1 between the fitted surfaces "
+             "(inliers projected onto their primitive) and an independent sampling of the CAD surface, % of the bbox "
+             "diagonal (unexplained area counts through completeness). Radius/axis errors: means over type-matched faces.", ""]
+    if "cgal" not in peers:
+        lines += ["**CGAL not installed** (`pip install cgal`): its columns are missing.", ""]
+    methods = ["splatbridge"] + (["cgal"] if "cgal" in peers else [])
+    for half, idx in halves.items():
+        hr = [r for r in rows if r["index"] in idx]
+        if not hr:
+            continue
+        lines += [f"### {half} half (parts {min(idx)}–{max(idx)})", "",
+                  "| method | mean accuracy | worst accuracy (part) | mean Chamfer % diag | worst Chamfer % | radius err % | axis err ° | time s |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for mth in methods:
+            rs = [r for r in hr if r["method"] == mth]
+            if not rs:
+                continue
+            worst = min(rs, key=lambda r: r["accuracy"])
+            lines.append(f"| {mth} | {np.mean([r['accuracy'] for r in rs]):.4f} | {worst['accuracy']:.4f} ({worst['part']}) | "
+                         f"{np.mean([r['chamfer_pct'] for r in rs]):.3f} | {max(r['chamfer_pct'] for r in rs):.3f} | "
+                         f"{_fmt(float(np.nanmean([r['radius_err_pct'] for r in rs])))} | "
+                         f"{_fmt(float(np.nanmean([r['axis_err_deg'] for r in rs])))} | {sum(r['seconds'] for r in rs):.2f} |")
+        if len(methods) > 1:
+            t = {m: sum(r["seconds"] for r in hr if r["method"] == m) for m in methods}
+            lines += ["", f"Time ratio splatbridge / CGAL ({half}): {t['splatbridge'] / max(t['cgal'], 1e-9):.2f}×."]
+        for mth in methods:
+            rs = [r for r in hr if r["method"] == mth]
+            conf: dict = {}
+            for r in rs:
+                for k, v in r["confusion"].items():
+                    conf[k] = conf.get(k, 0.0) + v
+            gts = [t for t in TYPE_ORDER if any(k[0] == t for k in conf)]
+            lines += ["", f"Confusion ({mth}, {half}): share of each CAD type's area by the type of the primitive that "
+                          "holds most of the face's samples", "",
+                      "| CAD \\ found | " + " | ".join(PRED_ORDER) + " |", "|---" * (len(PRED_ORDER) + 1) + "|"]
+            for g in gts:
+                tot = sum(v for k, v in conf.items() if k[0] == g)
+                lines.append(f"| {g} | " + " | ".join(f"{conf.get((g, p), 0.0) / tot:.3f}" for p in PRED_ORDER) + " |")
+        lines += ["", "| part | method | accuracy | Chamfer % | radius err % | axis err ° | shapes / CAD faces | time s |"
+                  + (" B-rep |" if any("brep_seconds" in r for r in hr) else ""),
+                  "|---|---|---|---|---|---|---|---|" + ("---|" if any("brep_seconds" in r for r in hr) else "")]
+        for r in hr:
+            b = ""
+            if "brep_seconds" in r:
+                b = (f" {r['brep_error']} |" if "brep_error" in r else
+                     f" {'solid' if r['brep_solid'] else 'shell'}{', valid' if r['brep_valid'] else ''}, "
+                     f"{r['brep_free_edges']} free edges, Chamfer {r['brep_chamfer_pct']:.3f} % |")
+            lines.append(f"| {r['part']} | {r['method']} | {r['accuracy']:.4f} | {r['chamfer_pct']:.3f} | "
+                         f"{_fmt(r['radius_err_pct'])} | {_fmt(r['axis_err_deg'])} | {r['n_shapes']} / {r['n_faces']} | "
+                         f"{r['seconds']:.2f} |" + b)
+        lines.append("")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tiny", action="store_true", help="small clouds, a few seconds")
     ap.add_argument("--n", type=int, default=62500, help="points per cloud at full size")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "reverse.md"))
+    ap.add_argument("--suite", choices=["all", "peers", "heldout"], default="all",
+                    help="peers: synthetic clouds + template parts; heldout: the held-out part families")
+    ap.add_argument("--split", choices=["both", "tune", "heldout"], default="both",
+                    help="which half of the held-out set to run (tune while developing, never heldout)")
+    ap.add_argument("--part-samples", type=int, default=20000, help="samples per held-out part (mesh_samples default)")
+    ap.add_argument("--parts", default="", help="comma-separated part indices (overrides --split)")
+    ap.add_argument("--brep", action="store_true", help="also build reverse.brep per held-out part (solid? Chamfer)")
     args = ap.parse_args(argv)
     n = 2000 if args.tiny else args.n
     kinds = ["plane", "cylinder"] if args.tiny else KINDS
@@ -174,6 +370,8 @@ def main(argv=None) -> int:
         print("pyransac3d not installed (pip install pyransac3d): column skipped", file=sys.stderr)
 
     rows = []
+    if args.suite == "heldout":
+        kinds, parts = [], []
     for kind in kinds:
         s, truth = primitive_cloud(kind, n, noise=0.005, outliers=0.2, seed=7)
         diag = float(np.linalg.norm(s.points.max(0) - s.points.min(0)))
@@ -214,7 +412,7 @@ def main(argv=None) -> int:
             print(rows[-1], flush=True)
 
     methods = ["splatbridge"] + [p for p in ("cgal", "pyransac3d") if p in peers]
-    lines = [f"## reverse: Efficient RANSAC vs peers ({'tiny' if args.tiny else 'full'}, {n} points per cloud)", "",
+    lines = [] if not rows else [f"## reverse: Efficient RANSAC vs peers ({'tiny' if args.tiny else 'full'}, {n} points per cloud)", "",
              "Synthetic clouds: 0.5 % noise, 20 % outliers; accuracy = largest shape has the right type. CAD parts: "
              "area-weighted type accuracy (evaluate.primitives). Errors are means over the type-matched shapes. "
              "Times are wall seconds of the detection call only, measured on the shared 2-core machine under load "
@@ -223,14 +421,28 @@ def main(argv=None) -> int:
     for r in rows:
         lines.append(f"| {r['cloud']} | {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['radius_err_pct'])} | "
                      f"{_fmt(r['axis_err_deg'])} | {r['n_shapes']} | {r['seconds']:.2f} |")
-    lines += ["", "| method | mean accuracy | total time s |", "|---|---|---|"]
-    for mth in methods:
+    lines += ["", "| method | mean accuracy | total time s |", "|---|---|---|"] if rows else []
+    for mth in methods if rows else []:
         rs = [r for r in rows if r["method"] == mth]
         lines.append(f"| {mth} | {np.mean([r['accuracy'] for r in rs]):.3f} | {sum(r['seconds'] for r in rs):.2f} |")
-    if "cgal" in peers:
+    if "cgal" in peers and rows:
         t_ours = sum(r["seconds"] for r in rows if r["method"] == "splatbridge")
         t_cgal = sum(r["seconds"] for r in rows if r["method"] == "cgal")
         lines += ["", f"Time ratio splatbridge / CGAL over all clouds: {t_ours / max(t_cgal, 1e-9):.2f}×."]
+    half = HELDOUT_PARTS // 2
+    halves = {"tune": list(range(half)), "held-out": list(range(half, HELDOUT_PARTS))}
+    if args.tiny:
+        halves = {"tune": [1], "held-out": [half + 1]}
+    elif args.parts:
+        want = {int(x) for x in args.parts.split(",")}
+        halves = {k: [i for i in v if i in want] for k, v in halves.items()}
+    elif args.split != "both":
+        halves = {k: v for k, v in halves.items() if k == {"tune": "tune", "heldout": "held-out"}[args.split]}
+    if args.suite != "peers":
+        idx = [i for v in halves.values() for i in v]
+        hrows = heldout_parts(idx, 2000 if args.tiny else args.part_samples, peers, brep=args.brep)
+        lines = heldout_report(hrows, {k: v for k, v in halves.items() if v}, 2000 if args.tiny else args.part_samples,
+                               peers) + ([""] + lines if lines else [])
     text = "\n".join(lines) + "\n"
     print(text)
     if not args.tiny:

@@ -448,3 +448,30 @@ def from_dict(kind: str, d: dict) -> np.ndarray:
     if kind == "torus":
         return np.array([*d["center"], *d["axis"], d["major_radius"], d["minor_radius"]], float)
     raise ValueError(kind)
+
+
+def project(kind: str, params: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(M, 3) closest points on the (untrimmed) surface of one primitive to ``points`` (M, 3)."""
+    p = np.asarray(params, float)
+    X = np.asarray(points, float)
+    if kind == "plane":
+        n = p[:3] / max(np.linalg.norm(p[:3]), _TINY)
+        return X - ((X @ n) + p[3] / max(np.linalg.norm(p[:3]), _TINY))[:, None] * n
+    if kind == "sphere":
+        return p[:3] + p[3] * _unit(X - p[:3])
+    a, w = p[:3], _unit(p[3:6])
+    v = X - a
+    h = v @ w
+    q = v - h[:, None] * w
+    qh = _unit(q)
+    if kind == "cylinder":
+        return a + h[:, None] * w + p[6] * qh
+    if kind == "cone":
+        c, s = np.cos(p[6]), np.sin(p[6])
+        rho = np.linalg.norm(q, axis=1)
+        t = np.maximum(h * c + rho * s, 0.0)  # coordinate along the generator line from the apex
+        return a + (t * c)[:, None] * w + (t * s)[:, None] * qh
+    if kind == "torus":
+        spine = a + p[6] * qh
+        return spine + p[7] * _unit(X - spine)
+    raise ValueError(kind)

@@ -93,7 +93,9 @@ def test_bad_samples_raise_input_error():
         primitives(SurfaceSamples(np.zeros((3, 3)), np.tile([0, 0, 1.0], (3, 1))))
     pts = np.random.default_rng(0).random((100, 3))
     with pytest.raises(InputError, match="unit length"):
-        primitives(SurfaceSamples(pts, np.zeros((100, 3))))
+        primitives(SurfaceSamples(pts, np.tile([0, 0, 2.0], (100, 1))))
+    with pytest.raises(InputError, match="empty"):
+        primitives(SurfaceSamples(np.zeros((0, 3)), np.zeros((0, 3))))
 
 
 def test_distances_match_finite_geometry():
