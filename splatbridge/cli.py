@@ -81,6 +81,13 @@ def _parser() -> argparse.ArgumentParser:
     dg = sub.add_parser("diagnose", help="measure the known failure modes of a 3DGS PLY or a mesh file")
     dg.add_argument("file")
     dg.add_argument("--reference", help="reference mesh (e.g. the CAD tessellation) for surface-distance checks")
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="splatbridge.cli"):  # subcommands of installed methods; loaded only when run
+        if ep.name not in sub.choices:  # their arguments pass through unparsed: prefix_chars no option uses
+            sub.add_parser(ep.name, help=f"(from {ep.value.split(':')[0]}; see `splatbridge {ep.name} --help`)",
+                           add_help=False, prefix_chars="\x00").add_argument("argv", nargs=argparse.REMAINDER)
+            sub.choices[ep.name].set_defaults(_entry_point=ep)
     return p
 
 
@@ -231,6 +238,8 @@ def _dispatch(args, debug: bool) -> int:
     if args.cmd is None:
         _parser().print_help()
         return 0
+    if getattr(args, "_entry_point", None) is not None:  # a subcommand from the splatbridge.cli group
+        return int(args._entry_point.load()(args.argv) or 0)
     if args.cmd == "run":
         from .app import launch
 
