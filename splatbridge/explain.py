@@ -66,6 +66,8 @@ def _diff(prev: dict, material: dict, modules: dict[str, str]) -> list[str]:
     changed = [f"{d} {a.get(d, 'absent')} -> {b.get(d, 'absent')}" for d in sorted(set(a) | set(b)) if a.get(d) != b.get(d)]
     if changed:
         out.append("dependency versions changed: " + ", ".join(changed))
+    if old.get("settings") != material.get("settings"):
+        out.append(f"settings changed: {old.get('settings')} -> {material.get('settings')}")
     if old.get("threads") != material.get("threads"):
         out.append(f"thread counts changed: {old.get('threads')} -> {material.get('threads')}")
     if old.get("scheme") != material.get("scheme"):

@@ -172,7 +172,21 @@ def node_material(b: BoundNode, input_digests: dict[str, str | None],
     threads = _threads_in_key(ident)
     if threads:
         material["threads"] = threads
+    settings = module_settings(ident)
+    if settings:
+        material["settings"] = settings
     return material, ident.modules
+
+
+def module_settings(ident: CodeIdentity) -> dict[str, dict]:
+    """{module: settings} from every module of the closure that defines ``__key_settings__()``: the
+    process settings its results depend on (a kernel's thread count when its float sums follow it)."""
+    out = {}
+    for name in ident.modules:
+        fn = getattr(sys.modules.get(name), "__key_settings__", None)
+        if callable(fn):
+            out[name] = fn()
+    return out
 
 
 def _short(a: Artifact | None) -> str:

@@ -229,3 +229,31 @@ def test_source_reads_go_through_one_hook(monkeypatch, fresh_memo):
     cache_mod._src_cache.clear()
     code_identity("splatbridge.nodes.fit.nodes", ("splatbridge",))
     assert any(p.endswith("autograd.py") for p in calls)
+
+
+def test_module_key_settings_enter_the_key(tmp_path, monkeypatch, fresh_memo):
+    _write_pkg(tmp_path, "setplug", {"ops.py": """
+        import os
+
+        from splatbridge import node
+        from splatbridge.artifacts import Metrics
+
+
+        def __key_settings__():
+            return {"threads": int(os.environ.get("SETPLUG_THREADS", "1"))}
+
+
+        @node("setplug.op", version="1")
+        def op(*, x: float = 1.0) -> Metrics:
+            return Metrics({"v": x})
+    """})
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("SPLATBRIDGE_PLUGINS", "setplug.ops")
+    g = validate({"name": "s", "nodes": {"x": {"op": "setplug.op"}}, "outputs": ["x"]}, discover())
+    cache = Cache(tmp_path / "c")
+    assert run_graph(g, cache=cache).misses == ["x"]
+    assert run_graph(g, cache=cache).hits == ["x"]
+    monkeypatch.setenv("SETPLUG_THREADS", "4")
+    assert [r["reasons"] for r in explain(g, cache)] == [
+        ["settings changed: {'setplug.ops': {'threads': 1}} -> {'setplug.ops': {'threads': 4}}"]]
+    assert run_graph(g, cache=cache).misses == ["x"]
