@@ -254,3 +254,93 @@ def composite(means2d, conics, colors, opacities, backgrounds, bins: Bins, width
     gaussian_ids) picked from it (gsplat's packed layout; ids None: the whole (I,N,2))."""
     target = (absgrad_target or (means2d, None, None)) if absgrad else None
     return _CompositeFn.apply(means2d, conics, colors, opacities, backgrounds, bins, int(width), int(height), target)
+
+
+# --------------------------------------------------------------------------------------------------
+# projection + SH in Warp (the fast path of rendering.py; projection.py is the torch path)
+
+
+class _ProjectFn(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, means, quats, scales, opacities, sh, viewmats, Ks, settings):
+        width, height, eps2d, near, far, radius_clip, calc_comp, degree, sh_per_cam = settings
+        C, N = viewmats.shape[0], means.shape[0]
+        f = torch.float32
+        vm = viewmats.detach().to(f)
+        cam = [vm[:, :3, :3].contiguous(), vm[:, :3, 3].contiguous(), torch.linalg.inv(vm)[:, :3, 3].contiguous(),
+               torch.stack([Ks[:, 0, 0], Ks[:, 1, 1], Ks[:, 0, 2], Ks[:, 1, 2]], -1).detach().to(f).contiguous()]
+        ins = [t.detach().to(f).contiguous() for t in (means, quats, scales, opacities)]
+        sh_in = sh.detach().to(f).reshape(-1, sh.shape[-2], 3).contiguous() if degree >= 0 else _zeros(1, 1, 3)
+        n = C * N
+        outs = [_zeros(n, 2), _zeros(n, 3), _zeros(n), _zeros(n), _zeros(n, 3), _zeros(n, 2, dtype=torch.int32)]
+        ctx.settings = settings
+        args = ctx.args = _project_args(ins, sh_in, cam, N, settings)
+        w_outs = _project_outs(outs)
+        ranges = _split(n, _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
+        if n:
+            _run_ranges(lambda a, b: wp.launch(K.project, b - a, [a, *args], w_outs, device=_DEVICE), ranges)
+        ctx.ranges, ctx.outs, ctx.dims = ranges, outs, (C, N)
+        ctx.keep = (ins, sh_in, cam)  # the Warp views in ctx.args point into these
+        ctx.mark_non_differentiable(outs[5])
+        return (outs[0].reshape(C, N, 2), outs[1].reshape(C, N, 3), outs[2].reshape(C, N), outs[3].reshape(C, N),
+                outs[4].reshape(C, N, 3), outs[5].reshape(C, N, 2))
+
+    @staticmethod
+    def backward(ctx, v_means2d, v_conics, v_depths, v_comps, v_colors, _v_radii):
+        C, N = ctx.dims
+        n = C * N
+        ins, sh_in, cam = ctx.keep
+        shapes = [(n, 2), (n, 3), (n,), (n,), (n, 3)]
+        adj_out = [_zeros(*s) if v is None else v.to(torch.float32).reshape(s).contiguous()
+                   for v, s in zip((v_means2d, v_conics, v_depths, v_comps, v_colors), shapes)]
+        adj_out.append(_zeros(n, 2, dtype=torch.int32))
+        bufs = []
+
+        def run(a, b, j):
+            g_ins = [_zeros(*t.shape) for t in ins]
+            g_sh = _zeros(*sh_in.shape)
+            g_cam = [_zeros(*t.shape) for t in cam]
+            bufs.append((j, g_ins, g_sh))
+            g_args = _project_args(g_ins, g_sh, g_cam, N, ctx.settings)
+            wp.launch(K.project, b - a, [a, *ctx.args], _project_outs(ctx.outs), adj_inputs=[a, *g_args],
+                      adj_outputs=_project_outs(adj_out), adjoint=True, device=_DEVICE)
+
+        if n:
+            _run_ranges(lambda a, b: run(a, b, a), ctx.ranges)
+        g_ins = [sum(b[1][i] for b in bufs) for i in range(4)] if bufs else [torch.zeros_like(t) for t in ins]
+        g_sh = sum(b[2] for b in bufs) if bufs else torch.zeros_like(sh_in)
+        degree, sh_per_cam = ctx.settings[7], ctx.settings[8]
+        v_sh = g_sh.reshape(*((C, N) if sh_per_cam else (N,)), *sh_in.shape[1:]) if degree >= 0 else None
+        return g_ins[0], g_ins[1], g_ins[2], None, v_sh, None, None, None
+
+
+def _project_args(ins, sh_in, cam, N, settings) -> list:
+    """``kernels.project``'s inputs after ``k_begin`` (the same list shape for its adjoint buffers)."""
+    width, height, eps2d, near, far, radius_clip, calc_comp, degree, sh_per_cam = settings
+    means, quats, scales, opacities = ins
+    rots, trans, campos, intr = cam
+    return [N, _wp(means, wp.vec3), _wp(quats, wp.vec4), _wp(scales, wp.vec3), _wp(opacities),
+            _wp(sh_in, wp.vec3), _wp(rots, wp.mat33), _wp(trans, wp.vec3), _wp(campos, wp.vec3), _wp(intr, wp.vec4),
+            int(width), int(height), float(eps2d), float(near), float(far), float(radius_clip), 1, int(calc_comp),
+            int(degree), int(sh_per_cam)]
+
+
+def _project_outs(outs):
+    return [_wp(outs[0], wp.vec2), _wp(outs[1], wp.vec3), _wp(outs[2]), _wp(outs[3]), _wp(outs[4], wp.vec3),
+            _wp(outs[5])]
+
+
+def project(means, quats, scales, opacities, sh, viewmats, Ks, width: int, height: int, *, eps2d: float,
+            near_plane: float, far_plane: float, radius_clip: float, calc_compensations: bool,
+            sh_degree: int | None):
+    """Warp twin of ``projection.fully_fused_projection`` (with opacities) + SH colours, differentiable in means,
+    quats, scales and SH (not viewmats/Ks). sh: (N,K,3) or (C,N,K,3) with sh_degree <= 3, or None.
+    Returns radii (C,N,2), means2d (C,N,2), depths (C,N), conics (C,N,3), compensations (C,N) or None,
+    colors (C,N,3) or None."""
+    degree = -1 if sh_degree is None else int(sh_degree)
+    per_cam = int(sh is not None and sh.dim() == 4)
+    settings = (int(width), int(height), float(eps2d), float(near_plane), float(far_plane), float(radius_clip),
+                int(bool(calc_compensations)), degree, per_cam)
+    sh_arg = sh if degree >= 0 else torch.zeros(1, 1, 3)
+    m2, con, dep, comp, col, radii = _ProjectFn.apply(means, quats, scales, opacities, sh_arg, viewmats, Ks, settings)
+    return radii, m2, dep, con, (comp if calc_compensations else None), (col if degree >= 0 else None)

@@ -304,3 +304,135 @@ def composite_backward(
             adj_abs[g] += a_abs
             adj_conics[g] += a_q
             adj_opacities[g] += a_o
+
+
+# --------------------------------------------------------------------------------------------------
+# projection + SH (gsplat's EWA pinhole projection, per (camera, Gaussian); Warp generates the adjoint)
+
+EXTENT_SIGMAS = wp.constant(3.33)
+
+
+@wp.func
+def _rotmat(q: wp.vec4) -> wp.mat33:
+    qn = wp.normalize(q)
+    w = qn[0]
+    x = qn[1]
+    y = qn[2]
+    z = qn[3]
+    return wp.mat33(
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+    )
+
+
+@wp.func
+def _sh_color(sh: wp.array2d(dtype=wp.vec3), i: int, degree: int, d: wp.vec3) -> wp.vec3:
+    """Σ_k basis_k(d) sh[i, k] with gsplat's bases (``_eval_sh_bases_fast``), bands 0..degree (≤ 3)."""
+    out = 0.2820947917738781 * sh[i, 0]
+    if degree > 0:
+        x = d[0]
+        y = d[1]
+        z = d[2]
+        a = -0.48860251190292
+        out = out + (a * y) * sh[i, 1] + (-a * z) * sh[i, 2] + (a * x) * sh[i, 3]
+        if degree > 1:
+            z2 = z * z
+            b = -1.092548430592079 * z
+            c1 = x * x - y * y
+            s1 = 2.0 * x * y
+            out = (out + (0.5462742152960395 * s1) * sh[i, 4] + (b * y) * sh[i, 5]
+                   + (0.9461746957575601 * z2 - 0.3153915652525201) * sh[i, 6] + (b * x) * sh[i, 7]
+                   + (0.5462742152960395 * c1) * sh[i, 8])
+            if degree > 2:
+                tc = -2.285228997322329 * z2 + 0.4570457994644658
+                tb = 1.445305721320277 * z
+                c2 = x * c1 - y * s1
+                s2 = x * s1 + y * c1
+                out = (out + (-0.5900435899266435 * s2) * sh[i, 9] + (tb * s1) * sh[i, 10] + (tc * y) * sh[i, 11]
+                       + (z * (1.865881662950577 * z2 - 1.119528997770346)) * sh[i, 12] + (tc * x) * sh[i, 13]
+                       + (tb * c1) * sh[i, 14] + (-0.5900435899266435 * c2) * sh[i, 15])
+    return out
+
+
+@wp.kernel
+def project(
+    k_begin: int, n_gauss: int, means: wp.array(dtype=wp.vec3), quats: wp.array(dtype=wp.vec4),
+    scales: wp.array(dtype=wp.vec3), opacities: wp.array(dtype=float), sh: wp.array2d(dtype=wp.vec3),
+    rots: wp.array(dtype=wp.mat33), trans: wp.array(dtype=wp.vec3), campos: wp.array(dtype=wp.vec3),
+    intr: wp.array(dtype=wp.vec4), width: int, height: int, eps2d: float, near: float, far: float,
+    radius_clip: float, use_opacity: int, calc_comp: int, degree: int, sh_per_cam: int,
+    means2d: wp.array(dtype=wp.vec2), conics: wp.array(dtype=wp.vec3), depths: wp.array(dtype=float),
+    comps: wp.array(dtype=float), colors: wp.array(dtype=wp.vec3), radii: wp.array2d(dtype=int),
+):
+    """Entry k = c·N + n (from ``k_begin``): gsplat ``fully_fused_projection`` (+ SH colour when degree >= 0:
+    clamp_min(SH + 0.5, 0) seen from the camera centre, as ``rasterization`` does)."""
+    k = k_begin + wp.tid()
+    c = k // n_gauss
+    n = k - c * n_gauss
+    radii[k, 0] = 0
+    radii[k, 1] = 0
+    R = rots[c]
+    m = means[n]
+    t = R * m + trans[c]
+    tz = t[2]
+    if tz < near or tz > far or tz <= 0.0:
+        return
+    K = intr[c]
+    fx = K[0]
+    fy = K[1]
+    cx = K[2]
+    cy = K[3]
+    Rg = _rotmat(quats[n])
+    s = scales[n]
+    M = Rg * wp.diag(s)
+    cov_c = R * (M * wp.transpose(M)) * wp.transpose(R)
+    tan_fovx = 0.5 * float(width) / fx
+    tan_fovy = 0.5 * float(height) / fy
+    lim_x_pos = (float(width) - cx) / fx + 0.3 * tan_fovx
+    lim_x_neg = cx / fx + 0.3 * tan_fovx
+    lim_y_pos = (float(height) - cy) / fy + 0.3 * tan_fovy
+    lim_y_neg = cy / fy + 0.3 * tan_fovy
+    txc = tz * wp.clamp(t[0] / tz, -lim_x_neg, lim_x_pos)
+    tyc = tz * wp.clamp(t[1] / tz, -lim_y_neg, lim_y_pos)
+    tz2 = tz * tz
+    j0 = wp.vec3(fx / tz, 0.0, -fx * txc / tz2)
+    j1 = wp.vec3(0.0, fy / tz, -fy * tyc / tz2)
+    a = wp.dot(j0, cov_c * j0)
+    b = wp.dot(j0, cov_c * j1)
+    cc = wp.dot(j1, cov_c * j1)
+    det_orig = a * cc - b * b
+    a = a + eps2d
+    cc = cc + eps2d
+    det_raw = a * cc - b * b
+    det = wp.max(det_raw, 1.0e-10)
+    comp = float(1.0)
+    if calc_comp != 0:
+        comp = wp.sqrt(wp.max(det_orig / det, 0.0))
+    mu = wp.vec2(fx * t[0] / tz + cx, fy * t[1] / tz + cy)
+    means2d[k] = mu
+    conics[k] = wp.vec3(cc / det, -b / det, a / det)
+    depths[k] = tz
+    comps[k] = comp
+    if degree >= 0:
+        i_sh = n
+        if sh_per_cam != 0:
+            i_sh = k
+        col = _sh_color(sh, i_sh, degree, wp.normalize(m - campos[c])) + wp.vec3(0.5, 0.5, 0.5)
+        colors[k] = wp.vec3(wp.max(col[0], 0.0), wp.max(col[1], 0.0), wp.max(col[2], 0.0))
+    if det_raw <= 0.0:
+        return
+    ext = EXTENT_SIGMAS
+    if use_opacity != 0:
+        o = opacities[n] * comp
+        if o < ALPHA_THRESHOLD:
+            return
+        ext = wp.min(ext, wp.sqrt(2.0 * wp.log(o / ALPHA_THRESHOLD)))
+    rx = wp.ceil(ext * wp.sqrt(a))
+    ry = wp.ceil(ext * wp.sqrt(cc))
+    if rx <= radius_clip and ry <= radius_clip:
+        return
+    if mu[0] + rx <= 0.0 or mu[0] - rx >= float(width) or mu[1] + ry <= 0.0 or mu[1] - ry >= float(height):
+        return
+    radii[k, 0] = int(rx)
+    radii[k, 1] = int(ry)

@@ -12,6 +12,7 @@ import torch
 from splatbridge import InputError
 
 from .autograd import bin_tiles, composite
+from .autograd import project as warp_project
 from .projection import fully_fused_projection, quat_scale_to_covars, spherical_harmonics
 
 RENDER_MODES = ("RGB", "D", "ED", "RGB+D", "RGB+ED")
@@ -155,23 +156,30 @@ def rasterization(
                          + "\nSee docs/gsplat_on_cpu.md for what this CPU backend supports.")
 
     N, C = means.shape[0], viewmats.shape[0]
-    if covars is None:
-        covars = quat_scale_to_covars(quats, scales)
     antialiased = rasterize_mode == "antialiased"
-    radii, means2d, depths, conics, compensations = fully_fused_projection(
-        means, covars, viewmats, Ks, width, height, eps2d=eps2d, near_plane=near_plane, far_plane=far_plane,
-        radius_clip=radius_clip, calc_compensations=antialiased, opacities=opacities)
+    opts = dict(eps2d=eps2d, near_plane=near_plane, far_plane=far_plane, radius_clip=radius_clip,
+                calc_compensations=antialiased)
+    cols = None
+    if covars is None and not viewmats.requires_grad and not Ks.requires_grad and (sh_degree or 0) <= 3:
+        # fast path: projection and SH in one Warp kernel with its generated adjoint
+        radii, means2d, depths, conics, compensations, cols = warp_project(
+            means, quats, scales, opacities, colors if sh_degree is not None else None, viewmats, Ks, width, height,
+            sh_degree=sh_degree, **opts)
+    else:  # torch autograd: gradients to viewmats, user covariances, SH degree 4
+        if covars is None:
+            covars = quat_scale_to_covars(quats, scales)
+        radii, means2d, depths, conics, compensations = fully_fused_projection(
+            means, covars, viewmats, Ks, width, height, opacities=opacities, **opts)
+        if sh_degree is not None:
+            campos = torch.linalg.inv(viewmats)[:, :3, 3]
+            dirs = means[None, :, :] - campos[:, None, :]
+            shs = colors if colors.dim() == 4 else colors[None].expand(C, *colors.shape)
+            cols = torch.clamp_min(spherical_harmonics(sh_degree, dirs, shs) + 0.5, 0.0)
     opac = opacities[None, :].expand(C, N)
     if compensations is not None:
         opac = opac * compensations
-
     if sh_degree is None:
         cols = colors if colors.dim() == 3 else colors[None].expand(C, N, colors.shape[-1])
-    else:
-        campos = torch.linalg.inv(viewmats)[:, :3, 3]
-        dirs = means[None, :, :] - campos[:, None, :]
-        shs = colors if colors.dim() == 4 else colors[None].expand(C, *colors.shape)
-        cols = torch.clamp_min(spherical_harmonics(sh_degree, dirs, shs) + 0.5, 0.0)
     if render_mode in ("RGB+D", "RGB+ED"):
         cols = torch.cat([cols, depths[..., None]], dim=-1)
         if backgrounds is not None:

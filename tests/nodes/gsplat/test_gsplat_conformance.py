@@ -13,7 +13,8 @@ from gsplatkit import (IMAGE_ATOL, always_split, assert_grad_close, gsplat_on_cp
                        random_scene, reference_rasterization)
 
 from splatbridge.gsplat import rasterization
-from splatbridge.gsplat.projection import fully_fused_projection, quat_scale_to_covars
+from splatbridge.gsplat.autograd import project as warp_project
+from splatbridge.gsplat.projection import fully_fused_projection, quat_scale_to_covars, spherical_harmonics
 
 PARAMS = ("means", "quats", "scales", "opacities", "colors")
 
@@ -100,17 +101,43 @@ def test_projection_outputs_match_gsplat(gsplat_on_cpu, rasterize_mode):
 
 
 @pytest.mark.parametrize("rasterize_mode", ["classic", "antialiased"])
+def test_warp_projection_equals_torch_projection(rasterize_mode):
+    """The Warp kernel (fast path) computes what projection.py (checked against _torch_impl above) does."""
+    s = random_scene(seed=3, sh_degree=2)
+    aa = rasterize_mode == "antialiased"
+    opts = dict(eps2d=0.3, near_plane=0.01, far_plane=1e10, radius_clip=0.5, calc_compensations=aa)
+    radii, m2, depth, conic, comp, cols = warp_project(s["means"], s["quats"], s["scales"], s["opacities"],
+                                                       s["colors"], s["viewmats"], s["Ks"], s["width"],
+                                                       s["height"], sh_degree=2, **opts)
+    covars = quat_scale_to_covars(s["quats"], s["scales"])
+    radii_t, m2_t, depth_t, conic_t, comp_t = fully_fused_projection(
+        s["means"], covars, s["viewmats"], s["Ks"], s["width"], s["height"], opacities=s["opacities"], **opts)
+    assert torch.equal(radii, radii_t)
+    vis = (radii_t > 0).all(-1)
+    torch.testing.assert_close(m2[vis], m2_t[vis], rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(depth[vis], depth_t[vis], rtol=1e-6, atol=0)
+    torch.testing.assert_close(conic[vis], conic_t[vis], rtol=1e-4, atol=1e-6)
+    if aa:
+        torch.testing.assert_close(comp[vis], comp_t[vis], rtol=1e-5, atol=1e-6)
+    campos = torch.linalg.inv(s["viewmats"])[:, :3, 3]
+    cols_t = torch.clamp_min(spherical_harmonics(2, s["means"][None] - campos[:, None], s["colors"][None]) + 0.5, 0)
+    torch.testing.assert_close(cols[vis], cols_t[vis], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("rasterize_mode", ["classic", "antialiased"])
 def test_rgb_colours_alphas_gradients(gsplat_on_cpu, rasterize_mode):
     ours, ref = _run_both(gsplat_on_cpu, random_scene(seed=0), rasterize_mode=rasterize_mode)
     _check(ours, ref)
 
 
-def test_sh_degree3_backgrounds_expected_depth(gsplat_on_cpu):
-    """SH colours (degree 3, view-dependent per camera), backgrounds, RGB+ED; gradients to viewmats too."""
+@pytest.mark.parametrize("pose_grad", [False, True])
+def test_sh_degree3_backgrounds_expected_depth(gsplat_on_cpu, pose_grad):
+    """SH colours (degree 3, view-dependent per camera), backgrounds, RGB+ED. With pose_grad, viewmats
+    require grad too (the torch projection path; otherwise the Warp kernel)."""
     s = random_scene(seed=5, sh_degree=3)
     bg = torch.tensor([[0.2, 0.5, 0.9], [1.0, 0.0, 0.3]])
-    ours, ref = _run_both(gsplat_on_cpu, s, params=PARAMS + ("viewmats",), sh_degree=3, backgrounds=bg,
-                          render_mode="RGB+ED")
+    params = PARAMS + (("viewmats",) if pose_grad else ())
+    ours, ref = _run_both(gsplat_on_cpu, s, params=params, sh_degree=3, backgrounds=bg, render_mode="RGB+ED")
     assert ours[0].shape[-1] == 4
     _check(ours, ref)
 
