@@ -30,7 +30,6 @@ from pydantic import Field
 
 from splatbridge import InputError, node
 from splatbridge.artifacts import Mesh, Metrics
-from splatbridge.nodes.repair.meshset import meshlab_serialized
 
 _AREA_EPS = 1e-300  # faces with zero area are never sampled
 
@@ -59,7 +58,6 @@ def _tag(frac: float) -> str:
     return f"{s}pct"
 
 
-@meshlab_serialized
 def topology(V: np.ndarray, F: np.ndarray) -> dict[str, float]:
     """Watertight / manifold / Euler / genus / components / boundary counts of a triangle mesh.
 
@@ -103,7 +101,6 @@ def topology(V: np.ndarray, F: np.ndarray) -> dict[str, float]:
 DEGENERATE_EDGE_REL = 1e-9  # an edge shorter than this fraction of the bbox diagonal counts as zero length
 
 
-@meshlab_serialized
 def triangle_quality(V: np.ndarray, F: np.ndarray) -> dict[str, float]:
     """Edge-ratio (longest / shortest edge) and aspect ratio (pymeshlab inradius/circumradius, 1 = equilateral)."""
     import pymeshlab
@@ -231,7 +228,7 @@ def compare(pred_V, pred_F, ref_V, ref_F, *, n_samples: int, seed: int, tau_frac
     return out
 
 
-@node("evaluate.mesh", version="2", requires=("pymeshlab", "scipy", "warp-lang"))
+@node("evaluate.mesh", version="2", requires=("pymeshlab", "scipy", "warp-lang"), resources={"pymeshlab": 1})
 def evaluate_mesh(
     pred: Mesh,
     reference: Mesh,

@@ -11,11 +11,9 @@ from splatbridge import NodeError, node
 from splatbridge.artifacts import Gaussians, Mesh
 
 from .views import check_gaussians, mesh_from, opacities, shortest_axes
-from splatbridge.nodes.repair.meshset import meshlab_serialized
 
 
-@node("extract.ball_pivoting", version="1", requires=("pymeshlab",))
-@meshlab_serialized
+@node("extract.ball_pivoting", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def ball_pivoting(
     gaussians: Gaussians,
     *,

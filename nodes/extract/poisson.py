@@ -14,13 +14,11 @@ from splatbridge.artifacts.frames import quat_wxyz_to_rotmat
 
 from .fusion import backproject
 from .views import check_gaussians, mesh_from, opacities, render_maps, scene_box, shortest_axes
-from splatbridge.nodes.repair.meshset import meshlab_serialized
 
 MIN_POINTS = 16  # Poisson needs at least a handful of oriented points
 VISIBLE_TOL_SIGMAS = 3.0  # a centre is seen by a view when |z - rendered depth| < 3 σ_normal (+ 1 pixel footprint)
 
 
-@meshlab_serialized
 def screened_poisson(points: np.ndarray, normals: np.ndarray, *, depth: int, trim_quantile: float,
                      lo: np.ndarray, hi: np.ndarray, op: str, point_weight: float = 4.0,
                      samples_per_node: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
@@ -88,7 +86,7 @@ def orient_by_visibility(points: np.ndarray, normals: np.ndarray, tol: np.ndarra
     return normals * sign[:, None]
 
 
-@node("extract.poisson", version="1", requires=("pymeshlab",))
+@node("extract.poisson", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def poisson(
     gaussians: Gaussians,
     cameras: Cameras,
@@ -134,7 +132,7 @@ def poisson(
 FLAT_RATIO_MAX = 0.3  # surfels: median σ_min / σ_mid must be below this (2DGS disks have σ_min ~ 0)
 
 
-@node("extract.surfels", version="1", requires=("pymeshlab",))
+@node("extract.surfels", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def surfels(
     gaussians: Gaussians,
     cameras: Cameras | None = None,

@@ -11,7 +11,6 @@ from splatbridge import node
 from splatbridge.artifacts import Mesh
 
 from .meshset import arrays, like, require_faces, to_meshset
-from .meshset import meshlab_serialized
 
 MAX_NON_MANIFOLD_PASSES = 5  # removing faces at a non-manifold edge can expose another one
 
@@ -58,8 +57,7 @@ def _fix_non_manifold(ms) -> None:
         ms.meshing_remove_unreferenced_vertices()
 
 
-@node("repair.remove_non_manifold", version="1", requires=("pymeshlab",))
-@meshlab_serialized
+@node("repair.remove_non_manifold", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def remove_non_manifold(mesh: Mesh) -> Mesh:
     """Merge duplicate vertices/faces, drop faces at non-manifold edges and split non-manifold vertices
     (pymeshlab), repeated until the mesh is two-manifold."""
@@ -73,8 +71,7 @@ def remove_non_manifold(mesh: Mesh) -> Mesh:
     return like(mesh, *arrays(ms), op)
 
 
-@node("repair.close_holes", version="1", requires=("pymeshlab",))
-@meshlab_serialized
+@node("repair.close_holes", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def close_holes(
     mesh: Mesh,
     *,
@@ -107,8 +104,7 @@ def orient_outward(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return F
 
 
-@node("repair.reorient", version="1", requires=("pymeshlab",))
-@meshlab_serialized
+@node("repair.reorient", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def reorient(mesh: Mesh) -> Mesh:
     """Make face winding coherent within each component (pymeshlab), then outward (positive signed volume)."""
     op = "repair.reorient"

@@ -6,30 +6,11 @@ output face takes the ids of the input face nearest to its centroid.
 
 from __future__ import annotations
 
-import functools
-import threading
 
 import numpy as np
 
 from splatbridge import InputError, NodeError
 from splatbridge.artifacts import Mesh
-
-
-# pymeshlab is not thread-safe: two MeshSets used from two threads at once segfault (measured: two
-# threads each running screened Poisson + topology measures crash the interpreter). The runner executes
-# independent nodes on a thread pool, so every pymeshlab use in splatbridge goes through this lock.
-PYMESHLAB_LOCK = threading.RLock()
-
-
-def meshlab_serialized(fn):
-    """Run ``fn`` holding PYMESHLAB_LOCK."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        with PYMESHLAB_LOCK:
-            return fn(*args, **kwargs)
-
-    return wrapper
 
 
 def to_meshset(mesh: Mesh):

@@ -10,11 +10,9 @@ from splatbridge import node
 from splatbridge.artifacts import Mesh
 
 from .meshset import arrays, like, require_faces, to_meshset
-from .meshset import meshlab_serialized
 
 
-@node("repair.simplify", version="1", requires=("pymeshlab",))
-@meshlab_serialized
+@node("repair.simplify", version="1", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def simplify(
     mesh: Mesh,
     *,

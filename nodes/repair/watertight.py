@@ -30,7 +30,7 @@ from splatbridge.artifacts import Mesh
 
 from .checks import _error_name, _manifold_or_status, edge_counts, manifold_status, non_manifold_vertices, watertight_problems  # noqa: F401
 from .cleanup import _areas, _component_labels, _fix_non_manifold, orient_outward
-from .meshset import arrays, compact, like, meshlab_serialized, require_faces, to_meshset
+from .meshset import arrays, compact, like, require_faces, to_meshset
 from .voxel import voxel_remesh
 
 OP = "repair.watertight"
@@ -41,7 +41,6 @@ def is_closed(F: np.ndarray) -> bool:
     return bool(len(F)) and edge_counts(F) == (0, 0)
 
 
-@meshlab_serialized
 def _pymeshlab_path(mesh: Mesh, max_hole_edges: int) -> tuple[np.ndarray, np.ndarray]:
     ms = to_meshset(mesh)
     ms.meshing_remove_duplicate_vertices()
@@ -79,7 +78,6 @@ def bad_components(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return lab, bad
 
 
-@meshlab_serialized
 def _decimate(V: np.ndarray, F: np.ndarray, target_faces: int) -> tuple[np.ndarray, np.ndarray]:
     import pymeshlab
 
@@ -129,7 +127,7 @@ def _warn(message: str) -> None:
     warnings.warn(f"{OP}: {message}", UserWarning, stacklevel=3)
 
 
-@node("repair.watertight", version="2", requires=("pymeshlab", "manifold3d", "pytetwild", "scikit-image"))
+@node("repair.watertight", version="2", requires=("pymeshlab", "manifold3d", "pytetwild", "scikit-image"), resources={"pymeshlab": 1})
 def watertight(
     mesh: Mesh,
     *,
