@@ -171,6 +171,14 @@ def _run_dynamic(fn, chunks, n_workers: int) -> None:
         f.result()
 
 
+def _groups(t: torch.Tensor, D: int) -> list[torch.Tensor]:
+    """(M, D) → ceil(D/4) contiguous (M, 4) groups, the last padded with zeros (the kernels blend 4 channels)."""
+    G = -(-D // 4)
+    if D % 4:
+        t = torch.cat([t, _zeros(t.shape[0], 4 * G - D)], 1)
+    return [t[:, 4 * j:4 * j + 4].contiguous() for j in range(G)]
+
+
 class _CompositeFn(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means2d, conics, colors, opacities, backgrounds, bins, width, height, absgrad_target):
@@ -178,23 +186,26 @@ class _CompositeFn(torch.autograd.Function):
         D = colors.shape[-1]
         P = I * height * width
         f = torch.float32
-        inputs = [t.detach().to(f).contiguous() for t in (means2d, conics, colors, opacities)]
-        mu, q, col, op = inputs
+        mu, q, op = (t.detach().to(f).contiguous() for t in (means2d, conics, opacities))
+        col_groups = _groups(colors.detach().to(f).reshape(I * N, D), D)
         has_bg = int(backgrounds is not None)
-        bg = backgrounds.detach().to(f).reshape(I, D).contiguous() if has_bg else _zeros(1, max(D, 1))
-        out_colors = torch.empty(P, D, dtype=f)
+        bg_groups = _groups(backgrounds.detach().to(f).reshape(I, D), D) if has_bg else [_zeros(1, 4)] * len(col_groups)
+        out_groups = [torch.empty(P, 4, dtype=f) for _ in col_groups]
         out_alpha = torch.empty(P, dtype=f)
         out_T = torch.empty(P, dtype=f)
         out_last = torch.empty(P, dtype=torch.int32)
         done = torch.empty(P, dtype=torch.int32)
         n_tiles = bins.tiles_x * bins.tiles_y
-        dims = [bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg]
-        shared = [_wp(bins.starts), _wp(bins.ends), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2),
-                  _wp(q.reshape(-1, 3), wp.vec3), _wp(op.reshape(-1)), _wp(col.reshape(-1, D)), _wp(bg), _wp(done)]
-        outs = [_wp(out_colors), _wp(out_alpha), _wp(out_T), _wp(out_last)]
+        dims = [bins.tile, n_tiles, bins.tiles_x, width, height, has_bg]
+        head = [_wp(bins.starts), _wp(bins.ends), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2),
+                _wp(q.reshape(-1, 3), wp.vec3), _wp(op.reshape(-1))]
+        tail = [_wp(out_alpha), _wp(out_T), _wp(out_last)]
+        launches = [(head + [_wp(c, wp.vec4), _wp(b, wp.vec4), _wp(done)], [_wp(o, wp.vec4)] + tail)
+                    for c, b, o in zip(col_groups, bg_groups, out_groups)]
 
         def run(_j, a, b):
-            wp.launch(K.composite, b - a, [a, *dims] + shared, outs, device=_DEVICE)
+            for ins, outs in launches:  # every group recomputes the same T and ranges; each writes its 4 channels
+                wp.launch(K.composite, b - a, [a, *dims] + ins, outs, device=_DEVICE)
 
         workers = _N_THREADS if len(bins.ids) >= _MIN_PARALLEL_PAIRS else 1
         chunks = _job_chunks(bins, workers * _CHUNKS_PER_THREAD if workers > 1 else 1)
@@ -205,44 +216,58 @@ class _CompositeFn(torch.autograd.Function):
         ctx.dims = (I, N, D, width, height, has_bg)
         ctx.absgrad_target = absgrad_target
         ctx.bg_requires_grad = has_bg and backgrounds.requires_grad
-        ctx.save_for_backward(*inputs, bg, out_T, out_last)
-        return out_colors.reshape(I, height, width, D), out_alpha.reshape(I, height, width, 1)
+        ctx.save_for_backward(mu, q, op, *col_groups, *bg_groups, out_T, out_last)
+        out = torch.cat(out_groups, 1)[:, :D] if len(out_groups) > 1 or D < 4 else out_groups[0]
+        return out.reshape(I, height, width, D), out_alpha.reshape(I, height, width, 1)
 
     @staticmethod
     def backward(ctx, v_colors, v_alphas):
-        mu, q, col, op, bg, out_T, out_last = ctx.saved_tensors
         I, N, D, width, height, has_bg = ctx.dims
+        saved = ctx.saved_tensors
+        G = -(-D // 4)
+        mu, q, op = saved[:3]
+        col_groups, bg_groups = saved[3:3 + G], saved[3 + G:3 + 2 * G]
+        out_T, out_last = saved[-2:]
         bins = ctx.bins
         P = I * height * width
         f = torch.float32
-        v_colors = _zeros(P, D) if v_colors is None else v_colors.to(f).reshape(P, D).contiguous()
+        v_colors = _zeros(P, D) if v_colors is None else v_colors.to(f).reshape(P, D)
+        v_groups = _groups(v_colors, D)
         v_alphas = _zeros(P) if v_alphas is None else v_alphas.to(f).reshape(P).contiguous()
+        no_alpha = _zeros(P)
         nt, n = ctx.workers, I * N
         adj = {"means2d": _zeros(nt, n, 2), "conics": _zeros(nt, n, 3), "opacities": _zeros(nt, n),
-               "colors": _zeros(nt, n, D), "abs": _zeros(nt, n, 2)}
+               "colors": _zeros(G, nt, n, 4), "abs": _zeros(nt, n, 2)}
         n_tiles = bins.tiles_x * bins.tiles_y
-        dims = [bins.tile, n_tiles, bins.tiles_x, width, height, D, has_bg]
-        shared = [_wp(bins.starts), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2), _wp(q.reshape(-1, 3), wp.vec3),
-                  _wp(op.reshape(-1)), _wp(col.reshape(-1, D)), _wp(bg), _wp(out_T), _wp(out_last),
-                  _wp(v_colors), _wp(v_alphas), _wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f))]
+        dims = [bins.tile, n_tiles, bins.tiles_x, width, height, has_bg]
+        head = [_wp(bins.starts), _wp(bins.ids), _wp(mu.reshape(-1, 2), wp.vec2), _wp(q.reshape(-1, 3), wp.vec3),
+                _wp(op.reshape(-1))]
+        scratch = [[_wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f))] for _ in range(nt)]
+        # the α terms (∂L/∂alpha) enter once, with the first group; the colour terms add up over groups
+        group_args = [[_wp(c, wp.vec4), _wp(b, wp.vec4), _wp(out_T), _wp(out_last), _wp(v, wp.vec4),
+                       _wp(v_alphas if g == 0 else no_alpha)] for g, (c, b, v) in enumerate(zip(col_groups, bg_groups,
+                                                                                                 v_groups))]
 
         def run(j, a, b):
-            outs = [_wp(adj["means2d"][j], wp.vec2), _wp(adj["conics"][j], wp.vec3), _wp(adj["opacities"][j]),
-                    _wp(adj["colors"][j]), _wp(adj["abs"][j], wp.vec2)]
-            wp.launch(K.composite_backward, b - a, [a, *dims] + shared, outs, device=_DEVICE)
+            for g, args in enumerate(group_args):
+                outs = [_wp(adj["means2d"][j], wp.vec2), _wp(adj["conics"][j], wp.vec3), _wp(adj["opacities"][j]),
+                        _wp(adj["colors"][g, j], wp.vec4), _wp(adj["abs"][j], wp.vec2)]
+                wp.launch(K.composite_backward, b - a, [a, *dims] + head + args + scratch[j], outs, device=_DEVICE)
 
         if n and P:
             _run_dynamic(run, ctx.chunks, nt)
-        adj = {k: torch.from_numpy(v.numpy().sum(0)) if nt > 1 else v[0] for k, v in adj.items()}
+        red = {k: torch.from_numpy(v.numpy().sum(-3 if k == "colors" else 0)) if nt > 1 else
+               (v[:, 0] if k == "colors" else v[0]) for k, v in adj.items()}
+        v_col = red["colors"].permute(1, 0, 2).reshape(n, 4 * G)[:, :D]
         if ctx.absgrad_target is not None:  # gsplat: ``means2d.absgrad`` = Σ over pixels of |∂L/∂means2d|
             target, cams, gids = ctx.absgrad_target
-            a = adj["abs"].reshape(I, N, 2)
+            a = red["abs"].reshape(I, N, 2)
             target.absgrad = a if cams is None else a[cams, gids]
         v_bg = None
         if ctx.bg_requires_grad:
             v_bg = (out_T.reshape(I, -1, 1) * v_colors.reshape(I, -1, D)).sum(1)
-        return (adj["means2d"].reshape(I, N, 2), adj["conics"].reshape(I, N, 3), adj["colors"].reshape(I, N, D),
-                adj["opacities"].reshape(I, N), v_bg, None, None, None, None)
+        return (red["means2d"].reshape(I, N, 2), red["conics"].reshape(I, N, 3), v_col.reshape(I, N, D),
+                red["opacities"].reshape(I, N), v_bg, None, None, None, None)
 
 
 def composite(means2d, conics, colors, opacities, backgrounds, bins: Bins, width: int, height: int,

@@ -8,7 +8,8 @@ per-pixel rules so images and gradients match ``gsplat.cuda._torch_impl``:
 - a pair counts when σ = ½(a dx² + c dy²) + b dx dy >= 0 and α = min(0.999, o e^{-σ}) >= 1/255, with no 3σ
   cut (inside the listed tiles);
 - a pixel stops (exclusive) when the next transmittance would be <= 1e-4;
-- any number D of channels (colours, depth, features), a per-image background.
+- 4 channels per launch (``wp.vec4``; the autograd layer runs groups of 4 for more, padding with zeros),
+  a per-image background.
 
 Images are flattened: index ``i·N + g`` for image i and Gaussian g; pixel ``(i·H + y)·W + x``. One launch
 thread per (image, tile); concurrent launches must not share adjoint buffers (Warp's CPU atomics are plain adds).
@@ -142,14 +143,15 @@ def _pd(q: wp.vec3) -> bool:
 
 @wp.kernel
 def composite(
-    job_begin: int, tile: int, n_tiles: int, tiles_x: int, width: int, height: int, n_ch: int, has_bg: int,
+    job_begin: int, tile: int, n_tiles: int, tiles_x: int, width: int, height: int, has_bg: int,
     starts: wp.array(dtype=int), ends: wp.array(dtype=int), ids: wp.array(dtype=int),
     means2d: wp.array(dtype=wp.vec2), conics: wp.array(dtype=wp.vec3), opacities: wp.array(dtype=float),
-    colors: wp.array2d(dtype=float), backgrounds: wp.array2d(dtype=float), done: wp.array(dtype=int),
-    out_colors: wp.array2d(dtype=float), out_alpha: wp.array(dtype=float), out_T: wp.array(dtype=float),
+    colors: wp.array(dtype=wp.vec4), backgrounds: wp.array(dtype=wp.vec4), done: wp.array(dtype=int),
+    out_colors: wp.array(dtype=wp.vec4), out_alpha: wp.array(dtype=float), out_T: wp.array(dtype=float),
     out_last: wp.array(dtype=int),
 ):
-    """Front-to-back blending of one (image, tile); stores per pixel the final T and the end of its range."""
+    """Front-to-back blending of one (image, tile) of 4 channels; stores per pixel the final T and the end of its
+    range."""
     job = job_begin + wp.tid()
     img = job // n_tiles
     t = job - img * n_tiles
@@ -166,8 +168,7 @@ def composite(
             out_T[p] = 1.0
             out_last[p] = start
             done[p] = 0
-            for c in range(n_ch):
-                out_colors[p, c] = 0.0
+            out_colors[p] = wp.vec4(0.0)
     n_pix = (x1 - x0) * (y1 - y0)
     n_done = int(0)
     for k in range(start, end):
@@ -197,9 +198,7 @@ def composite(
                     done[p] = 1
                     n_done += 1
                     continue
-                w = alpha * T
-                for c in range(n_ch):
-                    out_colors[p, c] = out_colors[p, c] + w * colors[g, c]
+                out_colors[p] = out_colors[p] + (alpha * T) * colors[g]
                 out_T[p] = next_T
                 out_last[p] = k + 1
     for py in range(y0, y1):
@@ -208,21 +207,20 @@ def composite(
             T = out_T[p]
             out_alpha[p] = 1.0 - T
             if has_bg != 0:
-                for c in range(n_ch):
-                    out_colors[p, c] = out_colors[p, c] + T * backgrounds[img, c]
+                out_colors[p] = out_colors[p] + T * backgrounds[img]
 
 
 @wp.kernel
 def composite_backward(
-    job_begin: int, tile: int, n_tiles: int, tiles_x: int, width: int, height: int, n_ch: int, has_bg: int,
+    job_begin: int, tile: int, n_tiles: int, tiles_x: int, width: int, height: int, has_bg: int,
     starts: wp.array(dtype=int), ids: wp.array(dtype=int),
     means2d: wp.array(dtype=wp.vec2), conics: wp.array(dtype=wp.vec3), opacities: wp.array(dtype=float),
-    colors: wp.array2d(dtype=float), backgrounds: wp.array2d(dtype=float),
+    colors: wp.array(dtype=wp.vec4), backgrounds: wp.array(dtype=wp.vec4),
     out_T: wp.array(dtype=float), out_last: wp.array(dtype=int),
-    v_colors_px: wp.array2d(dtype=float), v_alpha_px: wp.array(dtype=float),
+    v_colors_px: wp.array(dtype=wp.vec4), v_alpha_px: wp.array(dtype=float),
     run_T: wp.array(dtype=float), run_S: wp.array(dtype=float),
     adj_means2d: wp.array(dtype=wp.vec2), adj_conics: wp.array(dtype=wp.vec3), adj_opacities: wp.array(dtype=float),
-    adj_colors: wp.array2d(dtype=float), adj_abs: wp.array(dtype=wp.vec2),
+    adj_colors: wp.array(dtype=wp.vec4), adj_abs: wp.array(dtype=wp.vec2),
 ):
     """Back-to-front adjoint of ``composite`` for one (image, tile); T_i recovered as T_{i+1} / (1 - α_i).
 
@@ -246,8 +244,7 @@ def composite_backward(
             T = out_T[p]
             g_T = -v_alpha_px[p]
             if has_bg != 0:
-                for c in range(n_ch):
-                    g_T += v_colors_px[p, c] * backgrounds[img, c]
+                g_T += wp.dot(v_colors_px[p], backgrounds[img])
             run_T[p] = T
             run_S[p] = T * g_T
             last_max = wp.max(last_max, out_last[p])
@@ -264,6 +261,7 @@ def composite_backward(
         a_abs = wp.vec2(0.0)
         a_q = wp.vec3(0.0)
         a_o = float(0.0)
+        a_c = wp.vec4(0.0)
         touched = int(0)
         rows = _rows_of(mu, q, thr, y0, y1)
         for py in range(rows[0], rows[1]):
@@ -283,11 +281,9 @@ def composite_backward(
                 one_minus = 1.0 - alpha
                 T = run_T[p] / one_minus
                 w = alpha * T
-                f = float(0.0)
-                for c in range(n_ch):
-                    vc = v_colors_px[p, c]
-                    f += vc * colors[g, c]
-                    adj_colors[g, c] = adj_colors[g, c] + w * vc
+                vc = v_colors_px[p]
+                f = wp.dot(vc, colors[g])
+                a_c += w * vc
                 S = run_S[p]
                 v_a = T * f - S / one_minus
                 run_S[p] = S + w * f
@@ -304,6 +300,7 @@ def composite_backward(
             adj_abs[g] += a_abs
             adj_conics[g] += a_q
             adj_opacities[g] += a_o
+            adj_colors[g] += a_c
 
 
 # --------------------------------------------------------------------------------------------------
