@@ -18,12 +18,43 @@ def _subset(s: SurfaceSamples, idx: np.ndarray, points=None, normals=None) -> Su
                           None if s.colors is None else s.colors[idx], list(s.part_names), s.units, s.frame)
 
 
-@node("reverse.mesh_samples", version="1")
-def mesh_samples(mesh: Mesh, *, n: Annotated[int, Field(gt=0, description="number of samples")] = 20000,
-                 seed: int = 0) -> SurfaceSamples:
-    """Area-uniform oriented samples of a mesh for shape fitting.
+# curvature-adaptive density: a triangle of curvature κ gets (samples_per_radian · κ · s0)² times the
+# area-uniform density (s0 = area-uniform spacing), so a small hole gets enough samples around its
+# circumference to be found; never more than this many times the flat density
+MAX_DENSITY_RATIO = 16.0
+_SHARP_RAD = 0.5  # neighbouring triangles bent more than this (≈ 29°) meet at a sharp edge, not a curve
 
-    Normals are the triangle normals: interpolated vertex normals are wrong wherever a tessellation welds
+
+def triangle_curvature(V: np.ndarray, F: np.ndarray, tri_normals: np.ndarray) -> np.ndarray:
+    """(F,) curvature estimate per triangle, 1/scene units: the largest (angle between normals / distance
+    between centroids) over the triangle's edge neighbours, sharp edges (> 0.5 rad) excluded."""
+    import trimesh
+
+    tm = trimesh.Trimesh(V, F, process=False, validate=False)
+    adj = tm.face_adjacency
+    kappa = np.zeros(len(F))
+    if len(adj) == 0:
+        return kappa
+    c = V[F].mean(1)
+    cosang = np.clip(np.abs((tri_normals[adj[:, 0]] * tri_normals[adj[:, 1]]).sum(1)), 0, 1)
+    ang = np.arccos(cosang)
+    dist = np.linalg.norm(c[adj[:, 0]] - c[adj[:, 1]], axis=1)
+    k = np.where((ang < _SHARP_RAD) & (dist > 0), ang / np.maximum(dist, 1e-300), 0.0)
+    np.maximum.at(kappa, adj[:, 0], k)
+    np.maximum.at(kappa, adj[:, 1], k)
+    return kappa
+
+
+@node("reverse.mesh_samples", version="2")
+def mesh_samples(mesh: Mesh, *, n: Annotated[int, Field(gt=0, description="number of samples")] = 20000,
+                 samples_per_radian: Annotated[float, Field(ge=0, le=100, description="curvature-adaptive density: curved triangles get at least this many samples per radian of turn (up to 16x the flat density); 0: area-uniform")] = 2.0,
+                 seed: int = 0) -> SurfaceSamples:
+    """Oriented samples of a mesh for shape fitting, denser where the surface is curved.
+
+    Area-uniform on flat regions; a triangle of curvature κ gets max(1, (samples_per_radian·κ·s0)²) times
+    that density (≤ 16×, s0 = the area-uniform spacing), so holes of a few mm on a 200 mm block keep
+    enough samples to be detected at any min_points. ``spacing`` = each sample's local spacing. Normals
+    are the triangle normals: interpolated vertex normals are wrong wherever a tessellation welds
     vertices across a sharp edge (a cone's base disk would get tilted normals); face_id = mesh face.
     """
     F, V = mesh.faces, mesh.vertices
@@ -34,16 +65,22 @@ def mesh_samples(mesh: Mesh, *, n: Annotated[int, Field(gt=0, description="numbe
     area = 0.5 * np.linalg.norm(cr, axis=1)
     if area.sum() <= 0:
         raise InputError("reverse.mesh_samples: the mesh has zero surface area")
+    nrm_f = cr / np.maximum(np.linalg.norm(cr, axis=1, keepdims=True), 1e-300)
+    dens = np.ones(len(F))
+    if samples_per_radian > 0:
+        s0 = np.sqrt(area.sum() / n)
+        kappa = triangle_curvature(V, F, nrm_f)
+        dens = np.clip((samples_per_radian * kappa * s0) ** 2, 1.0, MAX_DENSITY_RATIO)
+    w = area * dens
     rng = np.random.default_rng(seed)
-    fid = rng.choice(len(F), n, p=area / area.sum())
+    fid = rng.choice(len(F), n, p=w / w.sum())
     u, v = rng.random(n), rng.random(n)
     flip = u + v > 1
     u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
     b = np.c_[1 - u - v, u, v]
     pts = (tri[fid] * b[:, :, None]).sum(1)
-    nrm = cr[fid] / np.maximum(np.linalg.norm(cr[fid], axis=1, keepdims=True), 1e-300)
-    spacing = np.full(n, np.sqrt(area.sum() / n))
-    return SurfaceSamples(pts, nrm, mesh.face_part[fid], fid.astype(np.int32), spacing, None,
+    spacing = np.sqrt(w.sum() / n / dens[fid])
+    return SurfaceSamples(pts, nrm_f[fid], mesh.face_part[fid], fid.astype(np.int32), spacing, None,
                           list(mesh.part_names), mesh.units, mesh.frame)
 
 

@@ -333,6 +333,7 @@ def _efficient_ransac(points, normals, *, epsilon, cluster_epsilon, normal_thres
         est = {t: np.zeros(0) for t in types}
         draws = 0
         exact_cache: dict[tuple[str, int], int] = {}
+        est_demote: dict[tuple[str, int], int] = {}
         best = None
         while True:
             first = rng.integers(0, Nr, _BATCH)
@@ -361,14 +362,23 @@ def _efficient_ransac(points, normals, *, epsilon, cluster_epsilon, normal_thres
                 sel = [i for tt, i, _ in allc if tt == t]
                 if sel:
                     cnt = _count(t, pool[t][sel], P[large], N[large], epsilon, normal_threshold) * scale_large
-                    large_sc += [(float(c), t, i) for c, i in zip(cnt, sel)]
+                    # a candidate already scored exactly ranks by its exact count: the subset estimates
+                    # ignore connectivity, so coplanar fragments (the bottoms of a row of holes) would
+                    # otherwise hold the exact slots every batch and hide the shapes behind them
+                    large_sc += [(float(exact_cache.get((t, int(i)), c)), t, i) for c, i in zip(cnt, sel)]
             large_sc.sort(key=lambda x: -x[0])
+            for t, i in list(est_demote):
+                est[t][i] = est_demote.pop((t, i))
             best = None
-            for n_est, t, i in large_sc[:_TOP_EXACT]:
+            # once the remaining points fit in the large subset its counts are exact but for connectivity:
+            # score all its candidates exactly (cheap at that size), so fragments cannot crowd out shapes
+            n_exact = _TOP_EXACT if Nr > _SUBSET_LARGE else _TOP_LARGE
+            for n_est, t, i in large_sc[:n_exact]:
                 key = (t, int(i))
                 if key not in exact_cache:
                     exact_cache[key] = len(_inliers(t, pool[t][i], P, N, epsilon, normal_threshold, cluster_epsilon))
                 n = exact_cache[key]
+                est_demote[key] = n  # the next batches rank it by what it really holds
                 if best is None or n > best[0]:
                     best = (n, t, int(i))
             n_best = best[0] if best else 0

@@ -202,7 +202,14 @@ def candidates(kind: str, P: np.ndarray, N: np.ndarray, scale: float):
         ok &= np.linalg.norm(apex - P[:, 0], axis=1) < 2 * scale
         return np.concatenate([apex, w, th[:, None]], 1), ok
     if kind == "torus":
-        return _torus_candidates(P, N, scale)
+        # tube centres lie at p - r·n for outward normals (a ring's outside) and at p + r·n for normals that
+        # face the tube's centre line (the inside of a pipe bend): orient the sample's normals like its first
+        # (unoriented input), solve both ways and keep the better fit per candidate
+        N = N * np.where((N * N[:, :1]).sum(-1, keepdims=True) < 0, -1.0, 1.0)
+        pa, oka, fa = _torus_candidates(P, N, scale)
+        pb, okb, fb = _torus_candidates(P, -N, scale)
+        use_b = okb & (~oka | (fb < fa))
+        return np.where(use_b[:, None], pb, pa), oka | okb
     raise ValueError(kind)
 
 
@@ -263,7 +270,7 @@ def _torus_candidates(P, N, scale, n_grid: int = 32, n_refine: int = 18):
     ok = np.isfinite(f) & (f < 0.05 * np.maximum(r, 1e-9) + 1e-3 * scale) & (R < 2 * scale) & (r < 2 * scale)
     # a tube wider than its spine is a spindle torus; keep ring tori only
     ok &= R > r
-    return np.concatenate([cen, w, R[:, None], r[:, None]], 1), ok
+    return np.concatenate([cen, w, R[:, None], r[:, None]], 1), ok, np.where(ok, f, np.inf)
 
 
 # --------------------------------------------------------------------------------------------------
