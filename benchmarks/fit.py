@@ -3,6 +3,9 @@ forward / backward / optimiser, held-out PSNR/SSIM, peak memory, and the rasteri
 
     python benchmarks/fit.py            # 128x128, 24 train + 8 held-out views, ~20k Gaussians
     python benchmarks/fit.py --tiny     # seconds (CI smoke test)
+    python benchmarks/fit.py --step     # one fit step (fwd + bwd + Adam), 30k Gaussians at 128²: today's
+                                        # rasteriser vs the pre-issue-19 one (benchmarks/legacy_raster.py),
+                                        # interleaved in one process; updates its section of fit.md
 
 The stages are the ops of graphs/mesh_to_gaussians.yaml called in order (the fit through the plain
 function ``fit_gaussians`` so its per-step timings are available). Peer, in the same process: one training
@@ -88,9 +91,121 @@ def _peer_step(g, cams, target, view: int, reps: int) -> dict[str, float]:
     return out
 
 
+STEP = dict(n=30000, views=8, size=128, reps=15, warm=3)
+STEP_TINY = dict(n=3000, views=2, size=48, reps=3, warm=1)
+STEP_MARK = "<!-- fit.py --step -->"
+
+
+def _step_scene(P):
+    """Gearbox, n Poisson samples -> Gaussians (seed init), orbit views and Lambert targets."""
+    mesh = tessellate_node(template(template="planetary_gearbox"), tolerance=0.05)
+    init = from_samples(poisson_disk(mesh, n=P["n"], seed=0), sh_degree=0)
+    cams = orbit(mesh, n_views=P["views"], width=P["size"], height=P["size"])
+    gt = render_mesh(mesh, cams, light="fixed", supersample=1)
+    return init, cams, gt
+
+
+def _step_runner(init, cams, gt, rast):
+    """A closure doing one fit step (as trainer._fit: rasterise with absgrad, 3DGS loss, backward, Adam) on
+    its own SplatModel; returns (fwd, bwd, opt) wall seconds and the process CPU seconds of the step."""
+    from splatbridge.nodes.fit.model import SplatModel
+
+    lrs = {"means": 1.6e-4, "log_scales": 5e-3, "quats": 1e-3, "logit_opacities": 0.05, "sh_dc": 2.5e-3,
+           "sh_rest": 1.25e-4}
+    model = SplatModel(init, 0, lrs, True)
+    w2c = torch.tensor(cams.w2c, dtype=torch.float32)
+    intr = torch.tensor(np.stack([cams.fx, cams.fy, cams.cx, cams.cy], 1), dtype=torch.float32)
+    images = torch.from_numpy(np.ascontiguousarray(gt.rgb, np.float32))
+    bg = torch.zeros(3)
+    state = {"i": 0}
+
+    def step():
+        v = state["i"] % len(images)
+        state["i"] += 1
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        p = model.params
+        out = rast(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], model.sh, w2c[v], intr[v],
+                   cams.width, cams.height, sh_degree=0, background=bg, absgrad_accum=model.grad_accum)
+        loss = photometric_loss(out["rgb"], images[v], 0.2)
+        t1 = time.perf_counter()
+        loss.backward()
+        t2 = time.perf_counter()
+        model.optimizer.step()
+        model.optimizer.zero_grad(set_to_none=True)
+        t3 = time.perf_counter()
+        return t1 - t0, t2 - t1, t3 - t2, time.process_time() - c0
+
+    return step
+
+
+def _write_section(path: Path, mark: str, text: str) -> None:
+    """Replace the part of ``path`` from ``mark`` to the next ``mark`` (or append it)."""
+    old = path.read_text() if path.exists() else ""
+    block = f"{mark}\n{text}\n{mark}\n"
+    if old.count(mark) >= 2:
+        a = old.index(mark)
+        b = old.index(mark, a + len(mark)) + len(mark)
+        new = old[:a] + block.rstrip("\n") + old[b:]
+    else:
+        new = old.rstrip("\n") + "\n\n" + block
+    path.write_text(new)
+
+
+def step_main(tiny: bool, out_path: Path, threads: int) -> int:
+    """Old vs new fit step, interleaved (ABBA) in one process; medians and the old/new ratio."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import legacy_raster as legacy
+    from splatbridge.nodes.render import autograd as A
+
+    P = STEP_TINY if tiny else STEP
+    old = legacy.load()
+    torch.set_num_threads(1)  # as inside the fit
+    A.set_threads(threads)
+    old.set_threads(threads)
+    load0 = os.getloadavg()[0]
+    init, cams, gt = _step_scene(P)
+    runs = {"legacy": _step_runner(init, cams, gt, old.rasterize), "today": _step_runner(init, cams, gt, A.rasterize)}
+    for _ in range(P["warm"]):
+        for f in runs.values():
+            f()
+    res = {k: [] for k in runs}
+    for i in range(P["reps"]):
+        order = ("legacy", "today") if i % 2 == 0 else ("today", "legacy")
+        for k in order:
+            res[k].append(runs[k]())
+    load1 = os.getloadavg()[0]
+    med = {k: np.median(np.asarray(v), 0) * 1e3 for k, v in res.items()}  # fwd, bwd, opt, cpu (ms)
+    tot = {k: float(np.median(np.asarray(v)[:, :3].sum(1))) * 1e3 for k, v in res.items()}
+    lines = [f"### One fit step, today vs before issue 19 (benchmarks/fit.py --step{' --tiny' if tiny else ''})", "",
+             f"Gearbox, {len(init)} Gaussians (seed initialisation), {P['size']}², SH degree 0, loss 0.8 L1 + 0.2 "
+             f"D-SSIM, absgrad on, Adam; {threads} compositing threads, torch 1 thread (as in the fit). "
+             f"{P['reps']} steps each, interleaved ABBA in one process after {P['warm']} warm-up steps; "
+             f"legacy = `nodes/render` at {legacy.LEGACY_COMMIT} (benchmarks/legacy_raster.py). Load average "
+             f"{load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: **the machine was shared** with other engineers, "
+             "so wall times are inflated and the ratios and CPU times are the figures to read.", "",
+             "| path | fwd (ms) | bwd (ms) | Adam (ms) | fwd+bwd+Adam wall (ms) | CPU per step, all threads (ms) |",
+             "|---|---|---|---|---|---|"]
+    for k in runs:
+        f, b, o, c = med[k]
+        lines.append(f"| {k} | {f:.1f} | {b:.1f} | {o:.1f} | {tot[k]:.1f} | {c:.1f} |")
+    lines += [f"| **ratio legacy / today** | {med['legacy'][0] / med['today'][0]:.2f}× | "
+              f"{med['legacy'][1] / med['today'][1]:.2f}× | {med['legacy'][2] / med['today'][2]:.2f}× | "
+              f"**{tot['legacy'] / tot['today']:.2f}×** | **{med['legacy'][3] / med['today'][3]:.2f}×** |", ""]
+    lines += [f"Target fwd+bwd+Adam <= 40 ms at 128² / 30k on 2 threads: "
+              f"{'met' if tot['today'] <= 40 else 'NOT met'} in this run ({tot['today']:.1f} ms wall, "
+              f"{med['today'][3]:.1f} ms CPU).", ""]
+    text = "\n".join(lines)
+    print(text)
+    _write_section(out_path, STEP_MARK, text)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
+    ap.add_argument("--step", action="store_true", help="only the one-step old-vs-new comparison (updates its section)")
+    ap.add_argument("--threads", type=int, default=2, help="compositing threads for --step")
     ap.add_argument("--iterations", type=int, default=None, help="override the fit's iteration count")
     ap.add_argument("--out", type=Path, default=None, help="Markdown file to write")
     args = ap.parse_args(argv)
@@ -98,6 +213,8 @@ def main(argv=None) -> int:
     if args.iterations:
         P["iterations"] = args.iterations
     out_path = args.out or ROOT / "benchmarks" / "results" / ("fit_tiny.md" if args.tiny else "fit.md")
+    if args.step:
+        return step_main(args.tiny, out_path, args.threads)
     load = os.getloadavg()[0]
     print(f"fit benchmark {'(tiny)' if args.tiny else ''}: {P}  load {load:.1f} on {os.cpu_count()} cores", flush=True)
 
@@ -177,7 +294,9 @@ def main(argv=None) -> int:
     text = "\n".join(lines)
     print("\n" + text)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(text)
+    old = out_path.read_text() if out_path.exists() else ""
+    keep = old[old.index(STEP_MARK):old.rindex(STEP_MARK) + len(STEP_MARK)] if old.count(STEP_MARK) >= 2 else ""
+    out_path.write_text(text + ("\n\n" + keep + "\n" if keep else ""))  # the --step section survives a full run
     return 0
 
 

@@ -3,6 +3,8 @@
     python benchmarks/raster.py            # 100 k Gaussians at 512², 1 M at 1024² (DESIGN §9 scene)
     python benchmarks/raster.py --tiny     # seconds; CI smoke test
     python benchmarks/raster.py --skip-1m  # only the 100 k case
+    python benchmarks/raster.py --versus-legacy  # 100 k at 512²: today vs before issue 19, interleaved, and
+                                                 # useful pairs/s vs numpy's element-wise limit (raster.md section)
 
 Scene: N Gaussians with camera z in [2, 6] inside a 60° frustum, SH degree 3, log-scales uniform in
 [-5.2, -3.8] (≈ 8 M Gaussian-pixel pairs inside 3σ at 100 k / 512², as DESIGN §9).
@@ -355,14 +357,149 @@ def markdown(rows, dense, gs, loads, tiny):
     return "\n".join(L)
 
 
+LEGACY_MARK = "<!-- raster.py --versus-legacy -->"
+
+
+def useful_pairs(s, w2c, Kt, res):
+    """Flat per-pair arrays (dx, dy, conic a/b/c, opacity) of every (Gaussian, pixel) pair with α >= 1/255,
+    from today's projection: the pairs a rasteriser must evaluate (the 1/255 rule, issue 19)."""
+    import numpy as np
+
+    n = len(s["means"])
+    proj = A._Projected(n)
+    cam = A._camera_params(w2c, Kt, res, res, 3, 0.01)
+    A._launch_project(A._project_inputs(*(s[k].contiguous() for k in ARGS)), cam, proj.warp_outputs())
+    r = proj.radii.numpy()
+    m, c, o = proj.mean2d.numpy().astype(np.float64), proj.conic.numpy().astype(np.float64), proj.opacity.numpy()
+    parts = []
+    for rad in np.unique(r[r > 0]):
+        g = np.flatnonzero(r == rad)
+        off = np.arange(-rad, rad + 1)
+        ox, oy = (a.reshape(1, -1) for a in np.meshgrid(off, off))
+        px = np.floor(m[g, :1]) + ox
+        py = np.floor(m[g, 1:]) + oy
+        dx, dy = px + 0.5 - m[g, :1], py + 0.5 - m[g, 1:]
+        maha = c[g, :1] * dx * dx + 2 * c[g, 1:2] * dx * dy + c[g, 2:] * dy * dy
+        keep = (o[g, None] * np.exp(-0.5 * maha) >= R.ALPHA_MIN) & (px >= 0) & (px < res) & (py >= 0) & (py < res)
+        gi = np.broadcast_to(g[:, None], keep.shape)[keep]
+        parts.append((dx[keep], dy[keep], gi))
+    dx, dy, gi = (np.concatenate([p[i] for p in parts]).astype(np.float32) if i < 2 else
+                  np.concatenate([p[i] for p in parts]) for i in range(3))
+    cf = c.astype(np.float32)
+    return {"dx": dx, "dy": dy, "a": cf[gi, 0], "b": cf[gi, 1], "c": cf[gi, 2], "o": o[gi]}
+
+
+def time_numpy_limit(pairs, reps, threads=2):
+    """Seconds to evaluate α = min(0.99, o·exp(-½ dᵀQd)) once per useful pair with numpy, the pairs split
+    over ``threads`` threads (ufuncs release the GIL): the element-wise limit, no compositing at all."""
+    import numpy as np
+
+    n = len(pairs["dx"])
+    cuts = [round(n * j / threads) for j in range(threads + 1)]
+    chunks = [{k: v[a:b] for k, v in pairs.items()} for a, b in zip(cuts[:-1], cuts[1:])]
+
+    def ev(p):
+        dx, dy = p["dx"], p["dy"]
+        maha = p["a"] * dx * dx + 2.0 * p["b"] * dx * dy + p["c"] * dy * dy
+        np.minimum(p["o"] * np.exp(-0.5 * maha), 0.99)
+
+    best = float("inf")
+    for _ in range(reps):
+        ts = [threading.Thread(target=ev, args=(p,)) for p in chunks[1:]]
+        t0 = time.perf_counter()
+        for t in ts:
+            t.start()
+        ev(chunks[0])
+        for t in ts:
+            t.join()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def versus_legacy(n, res, reps, out_path):
+    """Today's rasteriser vs the pre-issue-19 one (benchmarks/legacy_raster.py), forward and backward,
+    2 threads, interleaved in one process; useful pairs per second vs the numpy element-wise limit."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import legacy_raster
+
+    old = legacy_raster.load()
+    A.set_threads(2)
+    old.set_threads(2)
+    load0 = os.getloadavg()[0]
+    s, w2c, Kt = scene(n, res)
+    cot = cotangents(res)
+    fns = {"legacy": old.rasterize, "today": A.rasterize}
+    for f in fns.values():  # warm-up (kernel loads)
+        backward(f(*(s[k].clone().requires_grad_(True) for k in ARGS), w2c, Kt, res, res), cot)
+    times = {k: {"fwd": [], "bwd": [], "fwd_cpu": [], "bwd_cpu": []} for k in fns}
+    for i in range(reps):
+        for k in (("legacy", "today") if i % 2 == 0 else ("today", "legacy")):
+            params = [s[a].clone().requires_grad_(True) for a in ARGS]
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = fns[k](*params, w2c, Kt, res, res)
+            t1, c1 = time.perf_counter(), time.process_time()
+            backward(out, cot)
+            t2, c2 = time.perf_counter(), time.process_time()
+            for name, v in (("fwd", t1 - t0), ("bwd", t2 - t1), ("fwd_cpu", c1 - c0), ("bwd_cpu", c2 - c1)):
+                times[k][name].append(v)
+    pairs = useful_pairs(s, w2c, Kt, res)
+    n_pairs = len(pairs["dx"])
+    t_np = time_numpy_limit(pairs, reps)
+    load1 = os.getloadavg()[0]
+    med = {k: {m: statistics.median(v) * 1e3 for m, v in d.items()} for k, d in times.items()}
+    mn = {k: {m: min(v) * 1e3 for m, v in d.items()} for k, d in times.items()}
+    L = [f"### {n // 1000} k Gaussians at {res}², today vs before issue 19 (benchmarks/raster.py --versus-legacy)", "",
+         f"DESIGN §9 scene (SH degree 3), random cotangents on rgb, alpha, depth; 2 compositing threads; {reps} "
+         f"repetitions each, interleaved ABBA in one process; legacy = `nodes/render` at {legacy_raster.LEGACY_COMMIT}. "
+         f"Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: **the machine was shared**, so wall "
+         "times are inflated; the ratios and CPU times come from the same moments.", "",
+         "| path | fwd median / best (ms) | bwd median / best (ms) | bwd / fwd | fwd CPU (ms) | bwd CPU (ms) |",
+         "|---|---|---|---|---|---|"]
+    for k in fns:
+        d, b = med[k], mn[k]
+        L.append(f"| {k} | {d['fwd']:.0f} / {b['fwd']:.0f} | {d['bwd']:.0f} / {b['bwd']:.0f} | "
+                 f"{d['bwd'] / d['fwd']:.2f} | {d['fwd_cpu']:.0f} | {d['bwd_cpu']:.0f} |")
+    L.append(f"| **ratio legacy / today** | {med['legacy']['fwd'] / med['today']['fwd']:.2f}× | "
+             f"{med['legacy']['bwd'] / med['today']['bwd']:.2f}× | | "
+             f"{med['legacy']['fwd_cpu'] / med['today']['fwd_cpu']:.2f}× | "
+             f"{med['legacy']['bwd_cpu'] / med['today']['bwd_cpu']:.2f}× |")
+    rate = n_pairs / (med["today"]["fwd"] / 1e3)
+    L += ["", f"Useful pairs (α >= 1/255, inside the image): {n_pairs / 1e6:.2f} M. Today's forward (median) "
+          f"composites **{rate / 1e6:.0f} M useful pairs/s**; numpy evaluating α once per useful pair (no "
+          f"compositing, 2 threads, best of {reps}) takes {t_np * 1e3:.0f} ms = {n_pairs / t_np / 1e6:.0f} M pairs/s, "
+          f"so the whole forward runs at {rate / (n_pairs / t_np):.2f}× the element-wise limit.",
+          f"Targets: forward <= 70 ms -> {'met' if med['today']['fwd'] <= 70 else 'NOT met'} "
+          f"({med['today']['fwd']:.0f} ms median, {mn['today']['fwd']:.0f} ms best); backward <= 1.5× forward -> "
+          f"{'met' if med['today']['bwd'] <= 1.5 * med['today']['fwd'] else 'NOT met'} "
+          f"({med['today']['bwd'] / med['today']['fwd']:.2f}×).", ""]
+    text = "\n".join(L)
+    print(text)
+    old_text = out_path.read_text() if out_path.exists() else ""
+    block = f"{LEGACY_MARK}\n{text}\n{LEGACY_MARK}"
+    if old_text.count(LEGACY_MARK) >= 2:
+        a = old_text.index(LEGACY_MARK)
+        b = old_text.index(LEGACY_MARK, a + 1) + len(LEGACY_MARK)
+        new = old_text[:a] + block + old_text[b:]
+    else:
+        new = old_text.rstrip("\n") + "\n\n" + block + "\n"
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(new)
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--versus-legacy", action="store_true", help="today vs the pre-issue-19 rasteriser (section only)")
     ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
     ap.add_argument("--skip-1m", action="store_true", help="skip the 1 M / 1024² case")
     ap.add_argument("--torch-tiles", type=int, default=6, help="64-px tiles timed for the tiled torch peer (0 = all)")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--out", type=Path, default=RESULTS, help="Markdown file to write")
     a = ap.parse_args(argv)
+    if a.versus_legacy:
+        n, res = (3000, 128) if a.tiny else (100_000, 512)
+        return versus_legacy(n, res, max(a.reps, 2) if a.tiny else max(a.reps, 5),
+                             a.out if (a.out != RESULTS or not a.tiny) else Path("/dev/null"))
     if a.tiny:
         configs, dense_cfg, gs_cfg, tiles, reps = [(800, 64)], (200, 32), (2000, 64), 0, 1
     else:

@@ -45,6 +45,12 @@ def get_threads() -> int:
     return _N_THREADS
 
 
+def __key_settings__() -> dict:
+    """Enters the cache key of every node whose code imports this module (docs/cache.md): the backward's
+    per-worker gradient sums, and so fitted values, follow the compositing thread count."""
+    return {"threads": _N_THREADS}
+
+
 def _pool() -> ThreadPoolExecutor:
     global _POOL
     with _POOL_LOCK:
@@ -136,6 +142,24 @@ def _run_dynamic(fn, chunks, n_workers: int, record: str) -> None:
         parallel_log.append((sum(cpu), max(cpu)))
 
 
+def _run_static(fn, chunks, n_workers: int, record: str) -> None:
+    """``fn(worker, a, b)`` with chunk i always on worker i mod n_workers, in chunk order: each worker's
+    gradient buffer then sums the same terms in the same order on every run (same bytes for the same thread
+    count, issue 19), which a dynamic pull cannot promise. Chunks are interleaved, so the load still evens out."""
+
+    def worker(j):
+        c0 = time.thread_time()
+        for r in chunks[j::n_workers]:
+            fn(j, *r)
+        return time.thread_time() - c0
+
+    futures = [_pool().submit(worker, j) for j in range(1, n_workers)]
+    cpu = [worker(0)] + [f.result() for f in futures]
+    last_thread_cpu[record] = cpu
+    if n_workers > 1:
+        parallel_log.append((sum(cpu), max(cpu)))
+
+
 class _Projected:
     """Per-Gaussian projection outputs as torch tensors (shared with their Warp views)."""
 
@@ -164,7 +188,16 @@ class _Projected:
         return [self.mean2d, self.conic, self.depth, self.opacity, self.colors, self.normals, self.radii, self.cutoff]
 
     def warp_outputs(self):
-        return [_wp(t, _WP_DT.get((t.dtype, t.shape[-1] if t.dim() > 1 else 1))) for t in self.tensors()]
+        """Warp views of ``tensors()``, made once (wrapping costs ~30 µs a tensor; a step used ~100)."""
+        if getattr(self, "_views", None) is None:
+            self._views = _warp_views(self.tensors())
+            self._by_id = {id(t): v for t, v in zip(self.tensors(), self._views)}
+        return self._views
+
+    def view(self, t: torch.Tensor):
+        """The cached Warp view of one of ``tensors()``."""
+        self.warp_outputs()
+        return self._by_id[id(t)]
 
 
 _WP_DT = {(torch.float32, 2): wp.vec2, (torch.float32, 3): wp.vec3}
@@ -218,10 +251,10 @@ def _bin(proj: _Projected, width: int, height: int):
         return torch.zeros(0, dtype=torch.int32), starts, ends, 0
     dkeys = torch.empty(2 * n, dtype=torch.float32)
     order = torch.empty(2 * n, dtype=torch.int32)
-    wp.launch(K.depth_keys, n, [_wp(proj.depth), _wp(proj.radii)], [_wp(dkeys), _wp(order)], device=_DEVICE)
+    wp.launch(K.depth_keys, n, [proj.view(proj.depth), proj.view(proj.radii)], [_wp(dkeys), _wp(order)], device=_DEVICE)
     wp.utils.radix_sort_pairs(_wp(dkeys), _wp(order), n)
     order_n = order[:n].numpy()
-    mean2d, conic, cutoff = _wp(proj.bin_mu, wp.vec2), _wp(proj.conic, wp.vec3), _wp(proj.cutoff)
+    mean2d, conic, cutoff = proj.view(proj.bin_mu), proj.view(proj.conic), proj.view(proj.cutoff)
     counts = torch.empty(n, dtype=torch.int32)
     n_par = _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
@@ -284,16 +317,16 @@ class _RasterizeFn(torch.autograd.Function):
         D2 = torch.empty(P, dtype=f) if surfel else None
         if surfel:
             shared = ([_wp(starts), _wp(ends), _wp(ids)]
-                      + _warp_views([proj.mean2d, proj.tu, proj.tv, proj.tw, proj.bin_mu, proj.conic, proj.opacity,
-                                     proj.cutoff, proj.colors, proj.normals])
+                      + [proj.view(t) for t in (proj.mean2d, proj.tu, proj.tv, proj.tw, proj.bin_mu, proj.conic,
+                                                  proj.opacity, proj.cutoff, proj.colors, proj.normals)]
                       + [_wp(part), int(part_id is not None), bg, _wp(scratch_w), _wp(scratch_done), _wp(D2)] + modes)
             outs = [_wp(out["rgb"], wp.vec3), _wp(out["alpha"]), _wp(out["depth"]), _wp(out["median_depth"]),
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(dist), _wp(T_final), _wp(last)]
             comp = SK.surfel_composite
         else:
-            shared = [_wp(starts), _wp(ends), _wp(ids), _wp(proj.mean2d, wp.vec2), _wp(proj.conic, wp.vec3),
-                      _wp(proj.opacity), _wp(proj.cutoff), _wp(proj.colors, wp.vec3), _wp(proj.depth),
-                      _wp(proj.normals, wp.vec3), _wp(part), int(part_id is not None), bg, _wp(scratch_w)] + modes
+            shared = [_wp(starts), _wp(ends), _wp(ids), proj.view(proj.mean2d), proj.view(proj.conic),
+                      proj.view(proj.opacity), proj.view(proj.cutoff), proj.view(proj.colors), proj.view(proj.depth),
+                      proj.view(proj.normals), _wp(part), int(part_id is not None), bg, _wp(scratch_w)] + modes
             outs = [_wp(out["rgb"], wp.vec3), _wp(out["alpha"]), _wp(out["depth"]), _wp(out["median_depth"]),
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(T_final), _wp(last)]
             comp = K.composite
@@ -346,8 +379,8 @@ class _RasterizeFn(torch.autograd.Function):
             adj = {k: z(nt, n, *((2,) if k == "mean2d" else (3,) if k not in ("opacity",) else ()), dtype=f)
                    for k in names}
             shared = ([_wp(starts), _wp(ids)]
-                      + _warp_views([proj.mean2d, proj.tu, proj.tv, proj.tw, proj.bin_mu, proj.conic, proj.opacity,
-                                     proj.cutoff, proj.colors, proj.normals])
+                      + [proj.view(t) for t in (proj.mean2d, proj.tu, proj.tv, proj.tw, proj.bin_mu, proj.conic,
+                                                  proj.opacity, proj.cutoff, proj.colors, proj.normals)]
                       + [ctx.bg, occl, _wp(bgp, wp.vec3), _wp(md), _wp(out_depth), _wp(ctx.D2), _wp(T_final),
                          _wp(last), _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth), _wp(v_normal, wp.vec3),
                          _wp(v_dist), _wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f)),
@@ -357,8 +390,9 @@ class _RasterizeFn(torch.autograd.Function):
             names = ("mean2d", "conic", "opacity", "colors", "depth")
             adj = {"mean2d": z(nt, n, 2, dtype=f), "conic": z(nt, n, 3, dtype=f), "opacity": z(nt, n, dtype=f),
                    "colors": z(nt, n, 3, dtype=f), "depth": z(nt, n, dtype=f)}
-            shared = [_wp(starts), _wp(ids), _wp(proj.mean2d, wp.vec2), _wp(proj.conic, wp.vec3), _wp(proj.opacity),
-                      _wp(proj.cutoff), _wp(proj.colors, wp.vec3), _wp(proj.depth), ctx.bg, occl, _wp(bgp, wp.vec3),
+            shared = [_wp(starts), _wp(ids), proj.view(proj.mean2d), proj.view(proj.conic),
+                      proj.view(proj.opacity), proj.view(proj.cutoff), proj.view(proj.colors), proj.view(proj.depth),
+                      ctx.bg, occl, _wp(bgp, wp.vec3),
                       _wp(md), _wp(out_depth), _wp(T_final), _wp(last),
                       _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth), _wp(torch.empty(P, dtype=f)),
                       _wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f))]
@@ -369,7 +403,7 @@ class _RasterizeFn(torch.autograd.Function):
             wp.launch(comp_bw, t1 - t0, [t0, tiles_x, width, height] + shared, outs, device=_DEVICE)
 
         if n and P:
-            _run_dynamic(run, ctx.chunks, nt, "composite_backward")
+            _run_static(run, ctx.chunks, nt, "composite_backward")
         adj = {k: torch.from_numpy(v.numpy().sum(0)) for k, v in adj.items()}
         if ctx.absgrad_accum is not None:
             ctx.absgrad_accum.add_(adj["mean2d"].norm(dim=-1).to(ctx.absgrad_accum.dtype))

@@ -286,8 +286,8 @@ def depth_keys(depth: wp.array(dtype=float), radii: wp.array(dtype=int), keys: w
 #
 # One launch thread per 16×16 tile. It walks the tile's depth-sorted list once; for each Gaussian it visits
 # only the pixels of its footprint (``_row_span``: the exact x-interval of the cut-off ellipse on each pixel
-# row, with SPAN_SLACK px of slack; exact since issue 19, no longer widened by a pixel) and updates their state in place. Per pixel this is the same front-to-back
-# order as a per-pixel loop, without evaluating the ~80 % of listed pairs that fall outside the ellipse.
+# row, with SPAN_SLACK px of slack) and updates their state in place. Per pixel this is the same
+# front-to-back order as a per-pixel loop, without evaluating the ~80 % of listed pairs that fall outside the ellipse.
 # Per-pair weight: ``_pair_maha`` + ``_pair_alpha`` (the single place a new splat mode changes).
 
 

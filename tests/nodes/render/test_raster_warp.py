@@ -274,3 +274,20 @@ def test_render_gaussians_node_fills_a_render_set():
     assert (rs.part_id[1] == ref["part_id"].numpy()).mean() > 0.995
     with pytest.raises(InputError, match="sh_degree=2"):
         render_gaussians(gs, cams, sh_degree=2)
+
+
+def test_same_inputs_and_threads_give_the_same_bytes():
+    # issue 19: the backward's tile chunks go to fixed workers, so the per-worker gradient sums (and the
+    # fit built on them) repeat bit for bit; forward outputs are per tile and never depended on scheduling
+    s = _scene(3, seed=6, n=800)
+    w2c, K = _cameras()[1]
+    runs = []
+    for _ in range(3):
+        params = [s[k].clone().requires_grad_(True) for k in ARGS]
+        acc = torch.zeros(len(s["means"]))
+        o = rasterize(*params, w2c, K, W, H, absgrad_accum=acc)
+        (o["rgb"].square().sum() + o["depth"].sum() + o["alpha"].sum()).backward()
+        runs.append([o["rgb"], o["depth"]] + [p.grad for p in params] + [acc])
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            assert torch.equal(a, b)
