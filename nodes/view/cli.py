@@ -35,10 +35,10 @@ def main(argv: list[str] | None = None) -> int:
 
     scene = open_path(args.path, args.cache_dir)
     t_load = time.perf_counter() - t0
-    srv = SceneServer(scene, host=args.host, port=args.port)
     if args.all:
         for layer in scene.layers:
             layer.visible = layer.visible or layer.build is not None
+    srv = SceneServer(scene, host=args.host, port=args.port)
     srv.show_startup_layers()
     t_ready = time.perf_counter() - t0
     shown = [L.name for L in scene.layers if L.visible and L.build is not None]

@@ -300,7 +300,7 @@ def layer_for(name: str, art, ctx: _Context, diag_hint: float, *, op: str = "", 
         L.info = {"gaussians": len(art), "sh_degree": art.sh_degree, "parts": len(art.part_names)}
         def build(g=art):
             data = splat_data(g)
-            return [Item(f"{name}/splats", "splats", data, list(zip(data["part_names"], _part_rgb(data["part_names"], None))))]
+            return [Item(f"{name}/splats", "splats", data)]  # colours are the fitted SH; parts: the part filter
         L.build = build
         return L, _bbox(art.means)
     if isinstance(art, Mesh):

@@ -56,10 +56,10 @@ class SceneServer:
         s.scene.set_up_direction("+z" if scene.frame == "z_up" else "+y")
         self._place_camera()
         s.gui.configure_theme(titlebar_content=None, control_width="medium")
-        s.gui.add_markdown(f"**splatbridge view** · {html.escape(scene.title)}")
-        self.status = s.gui.add_markdown("")
-        for layer in scene.layers:
-            self._add_layer_gui(layer)
+        s.gui.add_markdown(f"**splatbridge view** · {html.escape(scene.title)}", order=0)
+        self.status = s.gui.add_markdown("", order=1)
+        for i, layer in enumerate(scene.layers):
+            self._add_layer_gui(layer, order=10 + i)
 
     @property
     def port(self) -> int:
@@ -81,9 +81,9 @@ class SceneServer:
         cam.far = d * 100.0
 
     # -- GUI
-    def _add_layer_gui(self, layer: Layer) -> None:
+    def _add_layer_gui(self, layer: Layer, order: float) -> None:
         gui = self.server.gui
-        with gui.add_folder(layer.name, expand_by_default=layer.visible):
+        with gui.add_folder(layer.name, expand_by_default=layer.visible, order=order):
             if layer.build is None:
                 gui.add_markdown(_info_md(layer))
                 return

@@ -9,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from splatbridge.artifacts import (BRep, Cameras, Gaussians, Mesh, Metrics, Primitives, RenderSet, SurfaceSamples,
-                                   write_json)
+from splatbridge.artifacts import BRep, Cameras, Gaussians, Mesh, Metrics, Primitives, RenderSet, SurfaceSamples
 
 PART_COLOURS = [[0.85, 0.3, 0.2], [0.2, 0.5, 0.85]]
 OFFSET_MM = 0.5  # the "extracted" mesh is the GT pushed out by this much along its normals
@@ -55,7 +54,7 @@ def gaussians(gt: Mesh, n: int = 1500) -> Gaussians:
     part = gt.face_part[fid]
     rgb = np.asarray(PART_COLOURS)[part]
     sh = ((rgb - 0.5) / 0.28209479177387814)[:, None, :].astype(np.float32)
-    return Gaussians(pts, np.full((n, 3), np.log(0.8)), np.tile([1.0, 0, 0, 0], (n, 1)), np.full(n, 3.0), sh,
+    return Gaussians(pts, np.full((n, 3), np.log(1.5)), np.tile([1.0, 0, 0, 0], (n, 1)), np.full(n, 3.0), sh,
                      part, ["block", "post"])
 
 
@@ -150,7 +149,8 @@ def write_run(root: Path) -> Path:
         art.save(d)
         nodes[name] = {"op": op, "hit": False, "seconds": 0.0, "inputs": inputs, "output_type": type(art).__name__,
                        "key": f"{name}-not-in-any-cache", "status": "ok"}
-    write_json(root / "run.json", {"graph": "tiny", "run_dir": str(root), "outputs": list(arts), "nodes": nodes})
+    (root / "run.json").write_text(json.dumps({"graph": "tiny", "run_dir": str(root), "outputs": list(arts),
+                                               "nodes": nodes}, indent=1))  # graph order, as the runner writes it
     return root
 
 
