@@ -16,9 +16,13 @@ import types
 import pytest
 import torch
 
-gsplat = pytest.importorskip("gsplat", reason="gsplat 1.5.x is in the test extra: pip install --no-deps gsplat==1.5.3")
-from gsplat.cuda import _torch_impl as G  # noqa: E402
-from gsplat.cuda import _wrapper as GW  # noqa: E402  (importing it builds nothing; its CUDA calls are lazy)
+try:  # no silent skip: these tests are the conformance evidence
+    import gsplat  # noqa: F401
+    from gsplat.cuda import _torch_impl as G
+    from gsplat.cuda import _wrapper as GW  # importing it builds nothing; its CUDA calls are lazy
+except ImportError as exc:  # pragma: no cover
+    raise ImportError("tests/nodes/gsplat compare against gsplat's own code: install it with "
+                      "`pip install --no-deps gsplat==1.5.3` (the test extra pins it)") from exc
 
 from splatbridge.gsplat import autograd as SA  # noqa: E402
 

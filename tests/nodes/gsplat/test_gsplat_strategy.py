@@ -15,14 +15,15 @@ import pytest
 import torch
 import trimesh
 
-from gsplatkit import always_split  # noqa: F401  (autouse fixture)
+from gsplatkit import always_split  # noqa: F401  (autouse fixture; imports gsplat with an install hint)
+
+import gsplat.strategy as strategy_mod
 
 from splatbridge.artifacts import Mesh
 from splatbridge.gsplat import rasterization
 from splatbridge.nodes.render.cameras import orbit_cameras
 from splatbridge.nodes.render.mesh_render import render_mesh
 
-strategy_mod = pytest.importorskip("gsplat.strategy")
 
 RES = 40
 N_INIT = 300
