@@ -64,3 +64,20 @@ def test_empty_and_fully_culled_scenes():
             assert not ra.any()
             rc.sum().backward()
             assert not leaves["means"].grad.any()
+
+
+def test_signature_is_gsplats():
+    """Same parameters in the same order with the same defaults as gsplat 1.5's rasterization (the one
+    exception: rolling_shutter defaults to None, meaning gsplat's RollingShutterType.GLOBAL)."""
+    import inspect
+
+    from gsplat.rendering import rasterization as gs_rasterization
+
+    ours = inspect.signature(rasterization).parameters
+    theirs = inspect.signature(gs_rasterization).parameters
+    assert list(ours) == list(theirs)
+    for name, p in theirs.items():
+        if name == "rolling_shutter":
+            assert p.default.name == "GLOBAL" and ours[name].default is None
+            continue
+        assert ours[name].default == p.default, name
