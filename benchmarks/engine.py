@@ -1,4 +1,6 @@
-"""Engine overhead: per-node cost of a fully cached 20-node chain, and cold vs cached demo-graph runs.
+"""Engine overhead: per-node cost of a fully cached 20-node chain, of a fully cached real graph, of the
+cache key alone on the shipped bridge (code identity: ~100 module closures, dependency versions), and cold
+vs cached demo-graph runs.
 
     python benchmarks/engine.py [--tiny]
 Writes benchmarks/results/engine.md.
@@ -39,6 +41,31 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
+def _key_cost(reg, repeat: int) -> list[str]:
+    """ms per node to compute every key of the bridge graph, as the runner does before dispatch: first in
+    a process (sources parsed, distributions read), then steady state (stat checks, memo hits)."""
+    from splatbridge.cache import key_of, reset_dependency_memo
+    from splatbridge.graph import find_graph
+    from splatbridge.runner import code_identity_of, node_material
+
+    g = load_graph(find_graph("bridge"), registry=reg)
+
+    def keys():
+        idents = {n: code_identity_of(g.nodes[n].spec) for n in g.order}
+        for n in g.order:
+            b = g.nodes[n]
+            key_of(node_material(b, {i.name: "0" * 64 for i in b.spec.inputs}, idents[n])[0])
+
+    reset_dependency_memo()
+    first = best_of(keys, 1)
+    steady = best_of(keys, repeat)
+    mods = len(set().union(*(code_identity_of(g.nodes[n].spec).modules for n in g.order)))
+    print(f"bridge keys: first {first / len(g.order) * 1e3:.2f} ms/node, steady {steady / len(g.order) * 1e3:.2f} ms/node")
+    return [f"- cache keys of the {len(g.order)}-node bridge ({mods} project modules in the closures): "
+            f"{steady / len(g.order) * 1e3:.2f} ms per node steady state, {first / len(g.order) * 1e3:.1f} ms per node "
+            f"on the first run of a process (parsing every source, reading distribution metadata)"]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tiny", action="store_true")
@@ -56,6 +83,7 @@ def main() -> None:
         lines += [f"- {n}-node chain, all hits: {warm * 1e3:.1f} ms total, **{per_node_ms:.2f} ms per cached node** "
                   f"(target < 5 ms); cold (every node runs and stores): {cold * 1e3:.1f} ms"]
         print(f"cached chain: {per_node_ms:.2f} ms/node")
+        lines += _key_cost(reg, 3 if args.tiny else 20)
         demo = args.graph or str(ROOT / "graphs" / "quickstart.yaml")
         if Path(demo).exists():
             from splatbridge.graph import find_graph
@@ -68,7 +96,8 @@ def main() -> None:
             cold_demo = time.perf_counter() - t
             warm_demo = best_of(lambda: run_graph(dg, cache=cache), 3)
             lines += [f"- demo graph `{Path(demo).name}`: cold {cold_demo:.2f} s, fully cached {warm_demo * 1e3:.1f} ms "
-                      f"→ **{cold_demo / warm_demo:.0f}× faster cached**"]
+                      f"→ **{cold_demo / warm_demo:.0f}× faster cached**; {warm_demo / len(dg.order) * 1e3:.2f} ms per "
+                      f"cached node over its {len(dg.order)} nodes (lookups verify every blob's sha256)"]
             print(f"demo cold/cached: {cold_demo:.2f}s / {warm_demo * 1e3:.1f}ms")
     lines += ["", f"Measured with `python benchmarks/engine.py{' --tiny' if args.tiny else ''}` on {os.cpu_count()} cores.", ""]
     out = ROOT / "benchmarks" / "results" / ("engine_tiny.md" if args.tiny else "engine.md")

@@ -261,10 +261,25 @@ _dist_memo: dict[frozenset, dict[str, str]] = {}
 _pkg_dists: dict[str, list[str]] | None = None
 
 
+_version_memo: dict[str, str] = {}
+
+
+def distribution_version(name: str) -> str:
+    """A distribution's installed version ('absent' if it is not installed), read once per process."""
+    d = _norm(name)
+    if d not in _version_memo:
+        try:
+            _version_memo[d] = importlib.metadata.version(d)
+        except importlib.metadata.PackageNotFoundError:
+            _version_memo[d] = "absent"
+    return _version_memo[d]
+
+
 def reset_dependency_memo() -> None:
     """Forget the distribution versions read so far (after installing or upgrading in this process)."""
     global _pkg_dists
     _dist_memo.clear()
+    _version_memo.clear()
     _closure_cache.clear()
     _pkg_dists = None
     importlib.invalidate_caches()

@@ -23,7 +23,8 @@ from typing import Callable
 
 from . import __version__, atomic
 from .artifacts import Artifact
-from .cache import Cache, CodeIdentity, Manifest, _norm, code_identity, key_material, key_of
+from .cache import (Cache, CodeIdentity, Manifest, _norm, code_identity, distribution_version, key_material,
+                    key_of)
 from .errors import CacheError, NodeError, SplatbridgeError
 from .graph import BoundNode, Graph
 from .node import _reset_progress_sink, _set_progress_sink
@@ -163,12 +164,13 @@ def node_material(b: BoundNode, input_digests: dict[str, str | None],
     spec = b.spec
     ident = ident or code_identity_of(spec)
     dist = spec.distribution or BUILTIN_DIST
-    deps = dict(ident.dependencies)
-    for r in spec.requires:  # declared extras (found automatically when imported)
-        deps.setdefault(_norm(r), dist_version(r))
-    material = key_material(spec, b.params, input_digests,
-                            dist_version(dist) if dist != BUILTIN_DIST else __version__, ident.hash,
-                            dict(sorted(deps.items())))
+    deps = ident.dependencies
+    extra = [r for r in map(_norm, spec.requires) if r not in deps]  # declared, not found from imports
+    if extra:
+        deps = dict(sorted({**deps, **{r: distribution_version(r) for r in extra}}.items()))
+    dist_v = __version__ if dist == BUILTIN_DIST else (
+        distribution_version(dist) if not dist.startswith("dev:") else dist_version(dist))
+    material = key_material(spec, b.params, input_digests, dist_v, ident.hash, deps)
     threads = _threads_in_key(ident)
     if threads:
         material["threads"] = threads
@@ -183,7 +185,8 @@ def module_settings(ident: CodeIdentity) -> dict[str, dict]:
     process settings its results depend on (a kernel's thread count when its float sums follow it)."""
     out = {}
     for name in ident.modules:
-        fn = getattr(sys.modules.get(name), "__key_settings__", None)
+        mod = sys.modules.get(name)
+        fn = vars(mod).get("__key_settings__") if mod is not None else None  # no module __getattr__ hooks
         if callable(fn):
             out[name] = fn()
     return out
