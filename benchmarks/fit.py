@@ -6,6 +6,8 @@ forward / backward / optimiser, held-out PSNR/SSIM, peak memory, and the rasteri
     python benchmarks/fit.py --step     # one fit step (fwd + bwd + Adam), 30k Gaussians at 128²: today's
                                         # rasteriser vs the pre-issue-19 one (benchmarks/legacy_raster.py),
                                         # interleaved in one process; updates its section of fit.md
+    python benchmarks/fit.py --surfel-table  # 3DGS vs 2DGS (fit.gaussians mode: surfel) on 3 CAD parts: held-out
+                                             # PSNR and Chamfer of the TSDF mesh; updates its section of fit.md
 
 The stages are the ops of graphs/mesh_to_gaussians.yaml called in order (the fit through the plain
 function ``fit_gaussians`` so its per-step timings are available). Peer, in the same process: one training
@@ -201,8 +203,75 @@ def step_main(tiny: bool, out_path: Path, threads: int) -> int:
     return 0
 
 
+TABLE = dict(parts=("flanged_shaft", "capped_pin", "block_with_hole"), n=8000, views=16, size=96, iterations=300,
+             test_every=4, resolution=160)
+TABLE_TINY = dict(parts=("flanged_shaft", "capped_pin", "block_with_hole"), n=1500, views=6, size=40,
+                  iterations=12, test_every=3, resolution=48)
+TABLE_MARK = "<!-- fit.py --surfel-table -->"
+
+
+def _fit_cfg(P, mode):
+    """3DGS defaults, or 2DGS: distortion and depth-normal on the paper's schedule (3k / 7k of 30k steps)."""
+    it = P["iterations"]
+    extra = {} if mode == "3dgs" else dict(mode="surfel", distortion=100.0, distortion_from=max(it // 10, 1),
+                                           depth_normal=0.05, depth_normal_from=max(it * 7 // 30, 1))
+    return FitConfig(iterations=it, test_every=P["test_every"], sh_degree=0, densify_from=max(it // 3, 1),
+                     densify_every=max(it // 3, 1), seed=0, density=DensityConfig(), **extra)
+
+
+def table_main(tiny: bool, out_path: Path) -> int:
+    """3DGS vs 2DGS training on the same parts, views and steps: held-out PSNR and TSDF-mesh Chamfer."""
+    from splatbridge.nodes.evaluate.mesh_metrics import evaluate_mesh
+    from splatbridge.nodes.extract.tsdf import tsdf
+    from splatbridge.nodes.repair.cleanup import remove_small_components
+    from splatbridge.nodes.sample.basic import area_weighted
+
+    P = TABLE_TINY if tiny else TABLE
+    load0 = os.getloadavg()[0]
+    rows = []
+    for part in P["parts"]:
+        mesh = tessellate_node(template(template=part), tolerance=0.01)
+        init = from_samples(area_weighted(mesh, n=P["n"], seed=0), sh_degree=0)
+        cams = orbit(mesh, n_views=P["views"], width=P["size"], height=P["size"])
+        gt = render_mesh(mesh, cams, light="fixed")
+        for mode in ("3dgs", "surfel"):
+            t0 = time.perf_counter()
+            res = fit_gaussians(init, cams, gt, mesh, _fit_cfg(P, mode))
+            t_fit = time.perf_counter() - t0
+            pred = render_gaussians(res.gaussians, cams, mode=mode)
+            v = images(pred, gt, mask=True, test_every=P["test_every"]).values
+            m = remove_small_components(tsdf(res.gaussians, cams, mode=mode, resolution=P["resolution"]),
+                                        min_area_fraction=0.01)
+            e = evaluate_mesh(m, mesh, n_samples=50_000 if not tiny else 5000, quality=False).values
+            rows.append((part, mode, len(res.gaussians), v["psnr"], v["psnr_masked"], e["chamfer_l1"],
+                         e["chamfer_l1_rel"], e["fscore_1pct"], e["normal_consistency"], t_fit))
+            print(rows[-1], flush=True)
+    load1 = os.getloadavg()[0]
+    L = [f"### 3DGS vs 2DGS training (benchmarks/fit.py --surfel-table{' --tiny' if tiny else ''})", "",
+         f"Per part: {P['n']} area-weighted samples -> Gaussians, {P['views']} orbit views at {P['size']}² (every "
+         f"{P['test_every']}th held out), fixed-light Lambert targets, {P['iterations']} steps of `fit.gaussians` "
+         "with the same settings except the mode; 2DGS (`mode: surfel`) adds depth distortion (weight 100 on "
+         f"distortion / extent², from step {max(P['iterations'] // 10, 1)}) and depth-normal consistency (0.05, "
+         f"from step {max(P['iterations'] * 7 // 30, 1)}), the 2DGS paper's schedule scaled to the run. Mesh: "
+         f"`extract.tsdf` (mode matching the fit, {P['resolution']} voxels) -> remove_small_components -> "
+         f"`evaluate.mesh` against the tessellated CAD (Chamfer-L1 = ½(acc + comp), unsquared, in the part's "
+         f"units). Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores (shared machine: the fit times "
+         "are inflated).", "",
+         "| part | mode | N final | held-out PSNR (dB) | masked PSNR (dB) | Chamfer-L1 | Chamfer / diag | F@1% | "
+         "normal cons. | fit s |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append(f"| {r[0]} | {'2DGS (surfel)' if r[1] == 'surfel' else '3DGS'} | {r[2]} | {r[3]:.2f} | {r[4]:.2f} | "
+                 f"{r[5]:.4f} | {r[6]:.5f} | {r[7]:.3f} | {r[8]:.3f} | {r[9]:.0f} |")
+    L.append("")
+    text = "\n".join(L)
+    print(text)
+    _write_section(out_path, TABLE_MARK, text)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--surfel-table", action="store_true", help="only 3DGS vs 2DGS on 3 parts (updates its section)")
     ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
     ap.add_argument("--step", action="store_true", help="only the one-step old-vs-new comparison (updates its section)")
     ap.add_argument("--threads", type=int, default=2, help="compositing threads for --step")
@@ -215,6 +284,8 @@ def main(argv=None) -> int:
     out_path = args.out or ROOT / "benchmarks" / "results" / ("fit_tiny.md" if args.tiny else "fit.md")
     if args.step:
         return step_main(args.tiny, out_path, args.threads)
+    if args.surfel_table:
+        return table_main(args.tiny, out_path)
     load = os.getloadavg()[0]
     print(f"fit benchmark {'(tiny)' if args.tiny else ''}: {P}  load {load:.1f} on {os.cpu_count()} cores", flush=True)
 
@@ -295,8 +366,9 @@ def main(argv=None) -> int:
     print("\n" + text)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     old = out_path.read_text() if out_path.exists() else ""
-    keep = old[old.index(STEP_MARK):old.rindex(STEP_MARK) + len(STEP_MARK)] if old.count(STEP_MARK) >= 2 else ""
-    out_path.write_text(text + ("\n\n" + keep + "\n" if keep else ""))  # the --step section survives a full run
+    keep = "".join("\n\n" + old[old.index(m):old.rindex(m) + len(m)] for m in (STEP_MARK, TABLE_MARK)
+                   if old.count(m) >= 2)
+    out_path.write_text(text + keep + ("\n" if keep else ""))  # the --step / --surfel-table sections survive
     return 0
 
 

@@ -1,11 +1,16 @@
-"""Every shipped graph validates, and runs end to end at a tiny size (each graph's own params shrunk)."""
+"""Every shipped graph validates, and runs end to end at a tiny size (each graph's own params shrunk), twice,
+in two fresh processes with two fresh caches: every node must give the same digest both times."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-from splatbridge.cache import Cache
 from splatbridge.graph import load_graph, shipped_graphs
 from splatbridge.registry import get_registry
-from splatbridge.runner import run_graph
 
 # per-graph params small enough for CI; every shipped graph must appear here (the test below checks)
 TINY = {
@@ -17,6 +22,8 @@ TINY = {
     "cad_to_gaussians_parts": {"params": {"n": 2000, "views": 6, "size": 48, "iterations": 20, "test_every": 3}},
     "mesh_to_gaussians": {"params": {"n": 2000, "views": 6, "size": 48, "iterations": 20, "test_every": 3}},
     "gaussians_to_mesh": {"params": {"n": 3000, "views": 6, "size": 48, "iterations": 20, "resolution": 64}},
+    "2dgs": {"params": {"n": 3000, "views": 6, "size": 48, "iterations": 20, "test_every": 3, "resolution": 64},
+             "nodes": {"fitted": {"params": {"distortion_from": 5, "depth_normal_from": 10}}}},
     "robot_arm_deform": {"params": {"n": 2000, "views": 4, "size": 48}},
     "sweeps/sampler_x_count": {"params": {"n": 1000}},
     "sweeps/ransac_epsilon": {"params": {"n": 4000}},
@@ -36,11 +43,44 @@ def test_graph_validates(name):
     assert g.order and g.outputs and g.description
 
 
+# one run in a fresh interpreter: {node: [key, digest, status]} as JSON on the last line of stdout
+_RUN_ONE = """
+import json, sys
+sys.path.insert(0, sys.argv[4])
+from test_graphs import TINY, GRAPHS
+from splatbridge.cache import Cache
+from splatbridge.graph import load_graph
+from splatbridge.registry import get_registry
+from splatbridge.runner import run_graph
+name = sys.argv[1]
+g = load_graph(GRAPHS[name], overrides=TINY.get(name), registry=get_registry())
+res = run_graph(g, cache=Cache(sys.argv[2]), run_dir=sys.argv[3], keep_going=True)
+print(json.dumps({n: [r.key, r.digest, r.status, r.hit, r.error] for n, r in res.records.items()}))
+"""
+
+
+def _run_fresh(name: str, root: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONHASHSEED"}  # each process its own hash seed
+    env["SPLATBRIDGE_CACHE"] = str(root / "cache")
+    proc = subprocess.run([sys.executable, "-c", _RUN_ONE, name, str(root / "cache"), str(root / "run"),
+                           str(Path(__file__).parent)], capture_output=True, text=True, env=env, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.parametrize("name", sorted(GRAPHS))
-def test_graph_runs_tiny(name, tmp_path):
+def test_graph_runs_tiny_deterministically(name, tmp_path):
+    """Same graph, same params, two fresh processes and caches: same key and same digest for every node."""
+    first = _run_fresh(name, tmp_path / "1")
+    failed = {n: r[4] for n, r in first.items() if r[2] != "ok"}
+    assert not failed, f"{name}: nodes failed: {failed}"
+    assert not any(r[3] for r in first.values()), "a fresh cache gave a hit"
     g = load_graph(GRAPHS[name], overrides=TINY.get(name), registry=get_registry())
-    res = run_graph(g, cache=Cache(tmp_path / "cache"), run_dir=tmp_path / "run")
-    assert not res.hits
     for out in g.outputs:
-        files = list((tmp_path / "run" / "outputs" / out).iterdir())
+        files = list((tmp_path / "1" / "run" / "outputs" / out).iterdir())
         assert files, f"output {out} wrote nothing"
+    second = _run_fresh(name, tmp_path / "2")
+    assert list(second) == list(first)
+    differ = {n: ("key" if first[n][0] != second[n][0] else "digest") for n in first
+              if first[n][:2] != second[n][:2]}
+    assert not differ, f"{name}: nodes whose result differs between two fresh processes: {differ}"

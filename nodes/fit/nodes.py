@@ -8,7 +8,7 @@ graph value is ``render.gaussians`` -> ``evaluate.images(test_every=k)`` with th
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -46,6 +46,11 @@ def fit_to_renders(
     depth_normal: Annotated[float, Field(ge=0, description="weight of 2DGS depth-normal consistency "
                                          "(rendered normal vs normal of the rendered depth)")] = 0.0,
     depth_normal_from: Annotated[int, Field(ge=0, description="first step with depth-normal consistency")] = 0,
+    mode: Annotated[Literal["3dgs", "surfel"], Field(description="3dgs = ellipsoids; surfel = 2DGS disks "
+                                                   "(ray-splat intersection depth, disk normals)")] = "3dgs",
+    distortion: Annotated[float, Field(ge=0, description="weight of the 2DGS depth distortion Σ wᵢwⱼ(zᵢ−zⱼ)² "
+                                       "over extent² (surfel mode only; 2DGS schedule: from 10 % of the steps)")] = 0.0,
+    distortion_from: Annotated[int, Field(ge=0, description="first step with the distortion loss")] = 0,
     densify: Annotated[bool, Field(description="adaptive density control (clone / split / prune)")] = True,
     densify_from: Annotated[int, Field(ge=0, description="first densification step")] = 100,
     densify_until: Annotated[int, Field(ge=0, description="last densification step (0 = iterations // 2)")] = 0,
@@ -91,7 +96,8 @@ def fit_to_renders(
         lr_quats=lr_quats, lr_opacity=lr_opacity, lr_sh=lr_sh, lambda_dssim=lambda_dssim, sh_degree=sh_degree,
         sh_increase_every=sh_increase_every, mesh_attraction=mesh_attraction, flatness=flatness,
         max_normal_scale=max_normal_scale, opacity_entropy=opacity_entropy, depth_normal=depth_normal,
-        depth_normal_from=depth_normal_from, densify=densify, densify_from=densify_from,
+        depth_normal_from=depth_normal_from, mode=mode, distortion=distortion, distortion_from=distortion_from,
+        densify=densify, densify_from=densify_from,
         densify_until=densify_until, densify_every=densify_every, density=density,
         opacity_reset_every=opacity_reset_every, test_every=test_every, eval_every=eval_every,
         checkpoint_every=checkpoint_every, checkpoint_dir=checkpoint_dir, background=tuple(background),

@@ -62,6 +62,9 @@ class FitConfig:
     opacity_entropy: float = 0.0
     depth_normal: float = 0.0
     depth_normal_from: int = 0
+    mode: str = "3dgs"               # "surfel": train 2DGS disks (render.autograd mode="surfel")
+    distortion: float = 0.0          # 2DGS depth distortion weight (surfel mode), on the distortion / extent²
+    distortion_from: int = 0
     densify_from: int = 100
     densify_until: int = 0           # 0: iterations // 2
     densify_every: int = 100
@@ -101,6 +104,10 @@ def _check_inputs(g: Gaussians, cams: Cameras, target: RenderSet, mesh: Mesh | N
         problems.append(f"mesh_attraction={cfg.mesh_attraction} needs the 'mesh' input")
     if cfg.sh_degree is not None and not 0 <= cfg.sh_degree <= 3:
         problems.append(f"sh_degree must be 0..3, got {cfg.sh_degree}")
+    if cfg.mode not in ("3dgs", "surfel"):
+        problems.append(f"mode must be '3dgs' or 'surfel', got {cfg.mode!r}")
+    if cfg.distortion > 0 and cfg.mode != "surfel":
+        problems.append(f"distortion={cfg.distortion} needs mode='surfel' (3DGS renders have no ray-splat depths)")
     if problems:
         raise InputError("fit.gaussians: " + "; ".join(problems))
 
@@ -160,7 +167,7 @@ def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResu
     def render(view: int, degree: int, accum=None):
         return rasterize(model.params["means"], model.params["log_scales"], model.params["quats"],
                          model.params["logit_opacities"], model.sh, w2c[view], intr[view], W, H,
-                         sh_degree=degree, background=bg, absgrad_accum=accum)
+                         sh_degree=degree, background=bg, absgrad_accum=accum, mode=cfg.mode)
 
     def evaluate(step: int) -> dict | None:
         if not len(test_views):
@@ -200,6 +207,8 @@ def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResu
         if cfg.depth_normal > 0 and step >= cfg.depth_normal_from:
             loss = loss + cfg.depth_normal * losses.depth_normal_consistency(
                 out["depth"], out["normal"], out["alpha"], w2c[view], intr[view])
+        if cfg.distortion > 0 and step >= cfg.distortion_from:  # 2DGS: Σ_{i>j} wᵢwⱼ(zᵢ−zⱼ)², scale-free
+            loss = loss + cfg.distortion * out["distortion"].mean() / (extent * extent)
         t1 = time.perf_counter()
         loss.backward()
         t2 = time.perf_counter()
