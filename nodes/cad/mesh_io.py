@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import struct
+import warnings
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -24,12 +25,17 @@ DEGENERATE_REL_AREA = 1e-14  # face area below this × bbox diagonal² counts as
 FORMATS = (".ply", ".obj", ".stl", ".glb", ".gltf", ".off")
 
 
+class MeshReadWarning(UserWarning):
+    """mesh.load dropped or kept a defect, or skipped something in the file; the message gives the counts."""
+
+
 # ------------------------------------------------------------------------------------------ checks
 
 
 def mesh_defects(vertices: np.ndarray, faces: np.ndarray) -> dict[str, int]:
     """Counts of defects: non-finite vertices, degenerate faces (repeated index or ~zero area),
-    non-manifold edges (> 2 faces), boundary edges (1 face), unreferenced vertices.
+    non-manifold edges (> 2 faces), boundary edges (1 face), unreferenced vertices, duplicate faces (the
+    same three vertices as an earlier face, either winding).
 
     vertices : (V, 3) float, faces : (F, 3) int
     """
@@ -37,7 +43,8 @@ def mesh_defects(vertices: np.ndarray, faces: np.ndarray) -> dict[str, int]:
     F = np.asarray(faces, np.int64)
     out = {"nan_vertices": int((~np.isfinite(V)).any(1).sum()) if len(V) else 0}
     if not len(F):
-        return {**out, "degenerate_faces": 0, "non_manifold_edges": 0, "boundary_edges": 0, "unreferenced_vertices": len(V)}
+        return {**out, "degenerate_faces": 0, "non_manifold_edges": 0, "boundary_edges": 0, "unreferenced_vertices": len(V),
+                "duplicate_faces": 0}
     rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
     finite = np.isfinite(V).all(1)
     Vf = np.where(finite[:, None], V, 0.0)
@@ -50,6 +57,9 @@ def mesh_defects(vertices: np.ndarray, faces: np.ndarray) -> dict[str, int]:
     out["non_manifold_edges"] = int((counts > 2).sum())
     out["boundary_edges"] = int((counts == 1).sum())
     out["unreferenced_vertices"] = int(len(V) - len(np.unique(F)))
+    S = np.sort(F, axis=1)
+    S = S[np.lexsort(S.T[::-1])]
+    out["duplicate_faces"] = int((S[1:] == S[:-1]).all(1).sum())
     return out
 
 
@@ -72,8 +82,11 @@ def _glb_json(path: Path) -> dict | None:
 
 
 def _load_parts(path: Path):
-    """[(name, vertices, faces, rgb or None, vertex colours or None)] in file order, file frame/units."""
+    """([(name, vertices, faces, rgb or None, vertex colours or None)] in file order, file frame/units,
+    [scene nodes skipped because they hold no triangle mesh, as "name (type)"])."""
     import trimesh
+
+    skipped: list[str] = []
 
     ext = path.suffix.lower()
     try:
@@ -101,6 +114,7 @@ def _load_parts(path: Path):
             T, geom_name = loaded.graph[node_name]
             g = loaded.geometry[geom_name]
             if not isinstance(g, trimesh.Trimesh):
+                skipped.append(f"{node_name} ({type(g).__name__})")
                 continue
             v = trimesh.transform_points(np.asarray(g.vertices, float), T) if len(g.vertices) else np.zeros((0, 3))
             rgb, vc = _colors(g)
@@ -109,7 +123,7 @@ def _load_parts(path: Path):
         parts.append((path.stem, np.asarray(loaded.vertices, float), np.asarray(loaded.faces), *_colors(loaded)))
     else:
         raise InputError(f"{path}: contains no triangle mesh (trimesh read a {type(loaded).__name__})")
-    return parts
+    return parts, skipped
 
 
 def _declared_counts(path: Path) -> tuple[int, int] | None:
@@ -135,6 +149,46 @@ def _declared_counts(path: Path) -> tuple[int, int] | None:
     except (IndexError, ValueError):
         return None
     return None
+
+
+MAX_LISTED = 10  # line numbers / names quoted in a message
+
+
+def _listed(items: list) -> str:
+    more = f", ... ({len(items) - MAX_LISTED} more)" if len(items) > MAX_LISTED else ""
+    return ", ".join(map(str, items[:MAX_LISTED])) + more
+
+
+def _short_faces(path: Path) -> tuple[int | None, list[int]]:
+    """(triangles the file's polygons make, [1-based line (OBJ) or face (PLY) numbers of faces with fewer
+    than three vertex indices]); (None, []) for other formats or an unreadable file. trimesh drops such
+    faces without a word; this finds them so the reader can say so."""
+    ext = path.suffix.lower()
+    try:
+        if ext == ".obj":
+            tris, short = 0, []
+            with open(path, "rb") as fh:
+                for i, ln in enumerate(fh, 1):
+                    if ln[:2] in (b"f ", b"f\t"):
+                        n = len(ln.split(b"#")[0].split()) - 1
+                        if n < 3:
+                            short.append(i)
+                        else:
+                            tris += n - 2
+            return tris, short
+        if ext == ".ply":
+            from plyfile import PlyData
+
+            ply = PlyData.read(str(path))
+            if "face" not in ply:
+                return 0, []
+            face = ply["face"].data
+            name = next(n for n in face.dtype.names if n in ("vertex_indices", "vertex_index"))
+            lens = np.array([len(x) for x in face[name]], np.int64)
+            return int(np.maximum(lens - 2, 0).sum()), (np.nonzero(lens < 3)[0] + 1).tolist()
+    except Exception:  # an unreadable file is reported by the loader itself
+        return None, []
+    return None, []
 
 
 def _check_declared_counts(path: Path, n_vertices: int, n_faces: int) -> None:
@@ -181,8 +235,12 @@ def load(
     unit-less formats. Vertices are converted to mm and multiplied by ``scale``. glTF is rotated from
     Y-up to Z-up. Each scene node becomes a part (name = extras label or node name). STL vertices that
     are exactly equal are merged (STL stores triangle soup); nothing else is changed.
-    Empty files, NaN/inf vertices and bad indices are always errors; degenerate faces and non-manifold
-    edges are errors unless ``allow_defects`` (then the mesh passes unchanged for a repair node).
+    Empty files and bad indices are always errors. Elements that cannot be kept (faces with fewer than
+    three indices, which trimesh would drop silently; NaN/inf vertices) are errors naming each, unless
+    ``allow_defects``: then they are dropped (NaN vertices with the faces using them) and a
+    ``MeshReadWarning`` gives the counts. Degenerate, duplicate faces and non-manifold edges are errors
+    unless ``allow_defects`` (then the mesh passes unchanged for a repair node, with a warning).
+    Skipped scene nodes without triangles and parts without faces are always warned about.
     """
     p = Path(path).expanduser()
     ext = p.suffix.lower()
@@ -192,9 +250,24 @@ def load(
         raise InputError(f"{p}: file not found")
     if p.stat().st_size == 0:
         raise InputError(f"{p}: empty file (0 bytes)")
-    parts = _load_parts(p)
-    _check_declared_counts(p, sum(len(q[1]) for q in parts), sum(len(q[2]) for q in parts))
+    parts, skipped = _load_parts(p)
+    dropped: list[str] = []  # elements the file has and the mesh will not: an error unless allow_defects
+    notes: list[str] = []  # changes that lose no geometry: always a warning
+    n_tri = sum(len(q[2]) for q in parts)
+    expected, short = _short_faces(p) if ext in (".obj", ".ply") else (None, [])
+    if short:
+        where = "line" if ext == ".obj" else "face"
+        dropped.append(f"{len(short)} face(s) with fewer than 3 vertex indices ({where} {_listed(short)})")
+    if expected is not None and n_tri < expected:
+        dropped.append(f"{expected - n_tri} more triangle(s) the file describes but the parser did not return")
+    if not short:
+        _check_declared_counts(p, sum(len(q[1]) for q in parts), n_tri)
+    if skipped:
+        notes.append(f"skipped {len(skipped)} scene node(s) holding no triangle mesh: {_listed(skipped)}")
+    empty = [q[0] for q in parts if not len(q[2])]
     parts = [q for q in parts if len(q[2])]
+    if empty and parts:
+        notes.append(f"skipped {len(empty)} part(s) without faces: {_listed(empty)}")
     if not parts:
         raise InputError(f"{p}: contains no triangles")
     gl = ext in (".glb", ".gltf")
@@ -210,23 +283,51 @@ def load(
         if ext == ".stl":
             uniq, inv = np.unique(v, axis=0, return_inverse=True)
             v, f, vc = uniq, inv.reshape(-1)[f], None
+        if vc is not None and len(vc) != len(v):
+            notes.append(f"part '{name}': ignored {len(vc)} vertex colours for {len(v)} vertices")
+            vc = None
         Vs.append(v)
         Fs.append(f + nv)
         FP.append(np.full(len(f), i, np.int32))
         names.append(name)
         pcols.append(rgb)
-        vcols.append(vc if vc is not None and len(vc) == len(v) else None)
+        vcols.append(vc)
         nv += len(v)
     V = np.concatenate(Vs)
     F = np.concatenate(Fs)
+    FP = np.concatenate(FP)
     d = mesh_defects(V, F)
     if d["nan_vertices"]:
-        raise InputError(f"{p}: {d['nan_vertices']} vertices have NaN or inf coordinates")
-    if not allow_defects and (d["degenerate_faces"] or d["non_manifold_edges"]):
-        raise InputError(
-            f"{p}: {d['degenerate_faces']} degenerate (zero-area or repeated-index) face(s) and "
-            f"{d['non_manifold_edges']} non-manifold edge(s) (shared by > 2 faces) of {len(F)} faces; "
-            "repair the mesh or pass allow_defects=true to keep it as is")
+        bad_v = ~np.isfinite(V).all(1)
+        bad_f = bad_v[F].any(1)
+        dropped.append(f"{d['nan_vertices']} vertex(es) with NaN or inf coordinates and the {int(bad_f.sum())} "
+                       f"face(s) using them")
+        if allow_defects:  # drop them; keep the vertex numbering of the rest compact
+            keep_v = ~bad_v
+            remap = np.cumsum(keep_v) - 1
+            F, FP = remap[F[~bad_f]], FP[~bad_f]
+            V = V[keep_v]
+            starts = np.cumsum([0] + [len(v) for v in Vs])
+            vcols = [vc[keep_v[a:b]] if vc is not None else None for vc, a, b in zip(vcols, starts[:-1], starts[1:])]
+            Vs = [v[keep_v[a:b]] for v, a, b in zip(Vs, starts[:-1], starts[1:])]
+            if not len(F):
+                raise InputError(f"{p}: every face uses a vertex with NaN or inf coordinates")
+            d = mesh_defects(V, F)
+    if dropped and not allow_defects:
+        raise InputError(f"{p}: " + "; ".join(dropped) + "; fix the file or pass allow_defects=true to load the rest "
+                         "(with a warning naming what was dropped)")
+    kept = []
+    if d["degenerate_faces"] or d["non_manifold_edges"]:
+        kept.append(f"{d['degenerate_faces']} degenerate (zero-area or repeated-index) face(s) and "
+                    f"{d['non_manifold_edges']} non-manifold edge(s) (shared by > 2 faces)")
+    if d["duplicate_faces"]:
+        kept.append(f"{d['duplicate_faces']} duplicate face(s) (same three vertices as another)")
+    if kept and not allow_defects:
+        raise InputError(f"{p}: " + " and ".join(kept) + f" of {len(F)} faces; "
+                         "repair the mesh or pass allow_defects=true to keep it as is")
+    for msg in (["dropped " + x for x in dropped] + notes
+                + ([f"kept as is (allow_defects): {' and '.join(kept)} of {len(F)} faces"] if kept else [])):
+        warnings.warn(f"mesh.load: {p}: {msg}", MeshReadWarning, stacklevel=2)
     if gl:
         V = V @ _ZUP_TO_YUP  # inverse rotation (orthonormal): y_up -> z_up
     V = V * factor
@@ -243,7 +344,7 @@ def load(
             vc if vc is not None else np.tile(np.array([*(np.asarray(pc if pc else [0.7, 0.7, 0.7]) * 255).round(), 255], np.uint8), (len(v), 1))
             for vc, pc, v in zip(vcols, pcols, Vs)])
     part_colors = [list(map(float, c)) if c is not None else [0.7, 0.7, 0.7] for c in pcols]
-    return Mesh(V, F, None, colors, np.concatenate(FP), None, names, part_colors, [], units="mm", frame="z_up")
+    return Mesh(V, F, None, colors, FP, None, names, part_colors, [], units="mm", frame="z_up")
 
 
 # ------------------------------------------------------------------------------------------ export
