@@ -6,6 +6,10 @@ splits every face along its curves of intersection with its neighbours (the B-re
 kept when most of its area lies near its own primitive's inliers (the overhangs beyond an edge and the
 parts across holes are not); the kept fragments share their edges exactly and are sewn
 (``BRepBuilderAPI_Sewing``) into a shell, made a solid when closed, and checked with ``BRepCheck_Analyzer``.
+
+General Fuse can fail on valid input (near-tangent or almost coincident faces of a noisy fit). When it
+fails at every fuzzy value tried, the faces it fails on are found by bisection (``fusible_subset``) and
+dropped, the rest is fused and sewn, and ``info`` names each dropped primitive and why.
 """
 
 from __future__ import annotations
@@ -226,34 +230,83 @@ def _cut_face(face, origin, normal, size):
     return fs[0]
 
 
+class FuseFailed(Exception):
+    """OCP's General Fuse did not finish on a set of faces (IsDone false, or a Standard_Failure raised)."""
+
+
+def general_fuse(faces: list, fuzzy: float):
+    """(builder or None, fused shape) of OCP's General Fuse of ``faces`` at ``fuzzy``; FuseFailed if it fails."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_BuilderAlgo
+    from OCP.collections import List_TopoDS_Shape
+
+    if len(faces) == 1:
+        return None, faces[0]
+    args = List_TopoDS_Shape()
+    for f in faces:
+        args.Append(f)
+    gf = BRepAlgoAPI_BuilderAlgo()
+    gf.SetArguments(args)
+    gf.SetFuzzyValue(fuzzy)  # bridges the fit-error gaps between edge ends
+    gf.SetRunParallel(False)
+    try:
+        gf.Build()
+    except RuntimeError as exc:  # OCP raises Standard_Failure subclasses of RuntimeError
+        raise FuseFailed(f"{type(exc).__name__}: {exc}") from None
+    if not gf.IsDone():
+        raise FuseFailed("IsDone() is false")
+    return gf, gf.Shape()
+
+
+def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None) -> tuple[list[int], list[int], int]:
+    """(kept, dropped, fuse calls): the faces, taken in ``order``, that General Fuse accepts together.
+
+    Faces are added in bisected chunks: a chunk that fuses with those kept so far is kept whole; one that
+    does not is split in halves and each half tried again, down to single faces, which are dropped. With k
+    offending faces among n this costs O(k log n) extra fuses; a face that conflicts with an earlier
+    (larger) one is the one dropped."""
+    fuse = fuse or general_fuse
+    kept: list[int] = []
+    dropped: list[int] = []
+    calls = 0
+
+    def fuses(idx: list[int]) -> bool:
+        nonlocal calls
+        calls += 1
+        try:
+            fuse([faces[i] for i in idx], fuzzy)
+            return True
+        except FuseFailed:
+            return False
+
+    def add(chunk: list[int], known_bad: bool = False) -> None:
+        if not chunk:
+            return
+        if not known_bad and fuses(kept + chunk):
+            kept.extend(chunk)
+            return
+        if len(chunk) == 1:
+            dropped.append(chunk[0])
+            return
+        h = len(chunk) // 2
+        add(chunk[:h])
+        add(chunk[h:])
+
+    add(list(order), known_bad=True)  # called only once the whole set has failed
+    return kept, dropped, calls
+
+
 def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support, tolerance, fuzzy):
     """General Fuse at one fuzzy value, keep supported fragments, sew; returns (shape, info)."""
-    from OCP.BRepAlgoAPI import BRepAlgoAPI_BuilderAlgo
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid, BRepBuilderAPI_Sewing
     from OCP.BRepCheck import BRepCheck_Analyzer
     from OCP.BRepLib import BRepLib
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
-    from OCP.collections import List_TopoDS_Shape
     from OCP.TopAbs import TopAbs_FACE, TopAbs_SHELL
     from OCP.TopExp import TopExp_Explorer
     from OCP.TopoDS import TopoDS
 
     progress(1, 4, "intersecting faces")
-    args = List_TopoDS_Shape()
-    for f in faces:
-        args.Append(f)
-    gf = None
-    if len(faces) > 1:
-        gf = BRepAlgoAPI_BuilderAlgo()
-        gf.SetArguments(args)
-        gf.SetFuzzyValue(fuzzy)  # bridges the fit-error gaps between edge ends
-        gf.SetRunParallel(False)
-        gf.Build()
-        if not gf.IsDone():
-            raise NodeError("reverse.brep: OCP General Fuse of the primitive faces failed")
-        result = gf.Shape()
-    else:
-        result = faces[0]
+    gf, result = general_fuse(faces, fuzzy)
     BRepMesh_IncrementalMesh(result, max(margin / 8, 1e-6), False, 0.3, False)
     progress(2, 4, "selecting fragments")
     kept, kept_types, dropped = [], [], 0
@@ -340,22 +393,58 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     cuts = tangent_cuts(items, points, normals, 2 * support_distance)
     for k, o, nrm in cuts:
         faces[k] = _cut_face(faces[k], o, nrm, size)
-    attempts = []
-    for fuzzy in dict.fromkeys([tolerance, max(tolerance, support_distance / 30), max(tolerance, support_distance / 10)]):
-        shape, info = _fuse_and_sew(faces, trees, items, margin=margin, support_distance=support_distance,
-                                    min_support=min_support, tolerance=tolerance, fuzzy=fuzzy)
+    fuzzies = list(dict.fromkeys([tolerance, max(tolerance, support_distance / 30), max(tolerance, support_distance / 10)]))
+    kw = dict(margin=margin, support_distance=support_distance, min_support=min_support, tolerance=tolerance)
+    attempts, failures = [], []
+
+    def attempt(sub: list[int], fuzzy: float) -> bool:
+        try:
+            shape, info = _fuse_and_sew([faces[i] for i in sub], [trees[i] for i in sub], [items[i] for i in sub],
+                                        fuzzy=fuzzy, **kw)
+        except FuseFailed as exc:
+            failures.append(f"fuzzy {fuzzy:.3g}, {len(sub)} faces: {exc}")
+            return False
         info["tangent_cuts"] = len(cuts) // 2
-        attempts.append((shape, info))
-        if info["is_solid"]:
+        attempts.append((shape, info, sub))
+        return info["is_solid"]
+
+    everything = list(range(len(faces)))
+    for fuzzy in fuzzies:
+        if attempt(everything, fuzzy):
             break
-    # a solid if any try gave one, else the shell with the fewest free edges
-    shape, info = min(attempts, key=lambda a: (not a[1]["is_solid"], a[1]["free_edges"] + a[1]["multiple_edges"]))
+    dropped: list[dict] = []
+    if not attempts:  # General Fuse failed at every fuzzy value: find the faces it fails on, keep the rest
+        order = sorted(everything, key=lambda k: -len(items[k]["inliers"]))  # large regions first: kept first
+        for fuzzy in fuzzies:
+            progress(1, 4, f"General Fuse failed on all {len(faces)} faces; bisecting at fuzzy {fuzzy:.3g}")
+            kept, bad, calls = fusible_subset(faces, order, fuzzy)
+            if kept:
+                attempt(sorted(kept), fuzzy)
+            if attempts:
+                n_kept = len(kept)
+                dropped = [{"primitive": k, "type": items[k]["type"], "n_inliers": len(items[k]["inliers"]),
+                            "why": f"OCP General Fuse fails when this face joins the {n_kept} kept face(s) "
+                                   f"(fuzzy {fuzzy:.3g}, {calls} fuse tries)"} for k in sorted(bad)]
+                break
+    if not attempts:
+        raise NodeError("reverse.brep: OCP General Fuse of the primitive faces failed at every fuzzy value, and "
+                        "on every subset tried: " + "; ".join(failures[:6]))
+    # a valid solid if any try gave one, else the valid shell with the fewest free edges
+    shape, info, sub = min(attempts, key=lambda a: (not a[1]["is_solid"], not a[1]["is_valid"],
+                                                    a[1]["free_edges"] + a[1]["multiple_edges"]))
     info["fuzzy_tried"] = [a[1]["fuzzy"] for a in attempts]
+    info["fuse_failures"] = failures
+    info["dropped_primitives"] = dropped
+    if dropped:
+        info["n_primitives"] = len(items)
+        info["why_not_solid"] = (info["why_not_solid"] + "; " if info["why_not_solid"] else "") + (
+            f"{len(dropped)} primitive face(s) dropped because OCP General Fuse fails with them: "
+            + ", ".join(f"#{d['primitive']} {d['type']}" for d in dropped))
     progress(4, 4, "done")
     return shape, info
 
 
-@node("reverse.brep", version="1", requires=("build123d",))
+@node("reverse.brep", version="2", requires=("build123d",))
 def brep(
     primitives: Primitives,
     samples: SurfaceSamples,
@@ -369,11 +458,26 @@ def brep(
 
     info: is_solid, is_valid, n_faces, face_types (per fitted type), surface_types (OCP surface types of
     the result: analytic, never one face per triangle), free_edges, area (scene units²), why_not_solid
-    (empty for a solid; else why only the sewn shell could be made).
+    (empty for a solid; else why only the sewn shell could be made), fuse_failures (each General Fuse that
+    failed: fuzzy value, face count, OCP's answer), dropped_primitives ([{primitive, type, n_inliers, why}]:
+    when General Fuse fails at every fuzzy value, the faces it fails on are found by bisection and left out,
+    and the rest is fused and sewn). Empty primitives or NaN samples/params are an InputError.
     """
     if not primitives.items:
-        raise InputError("reverse.brep: the Primitives are empty; nothing to build a B-rep from")
+        raise InputError("reverse.brep: input 'primitives' is empty (no primitives); nothing to build a B-rep from")
     P = samples.points
+    problems = []
+    for name, arr in (("points", P), ("normals", samples.normals)):
+        bad = int((~np.isfinite(np.asarray(arr, float))).any(1).sum()) if len(arr) else 0
+        if bad:
+            problems.append(f"input 'samples': {bad} of {len(arr)} {name} are NaN or infinite")
+    for k, it in enumerate(primitives.items):
+        vals = [(key, v) for key, v in (it.get("params") or {}).items() if isinstance(v, (int, float, list))]
+        bad = [key for key, v in vals if not np.all(np.isfinite(np.asarray(v, float)))]
+        if bad:
+            problems.append(f"input 'primitives': primitive {k} ({it.get('type')}) has non-finite {', '.join(bad)}")
+    if problems:
+        raise InputError("reverse.brep: " + "; ".join(problems))
     if primitives.n_points and primitives.n_points != len(P):
         raise InputError(f"reverse.brep: Primitives were fitted on {primitives.n_points} samples, got {len(P)}")
     for k, it in enumerate(primitives.items):
