@@ -17,10 +17,25 @@ thread per (image, tile); concurrent launches must not share adjoint buffers (Wa
 
 from __future__ import annotations
 
+import os
+
 import warp as wp
 
-wp.config.quiet = True
-wp.init()
+
+def _init_quietly() -> None:
+    """wp.init() without its banner and, from C, the 'no CUDA driver' line (as splatbridge.nodes does)."""
+    wp.config.log_level = wp.LOG_ERROR
+    saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 2)
+        wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
+_init_quietly()
 
 ALPHA_THRESHOLD = wp.constant(1.0 / 255.0)  # gsplat ALPHA_THRESHOLD
 ALPHA_MAX = wp.constant(0.999)  # gsplat's α clamp
