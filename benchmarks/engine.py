@@ -32,12 +32,12 @@ def chain(n: int) -> dict:
     return {"name": "chain", "nodes": nodes, "outputs": [f"n{n - 1}"]}
 
 
-def best_of(fn, repeat: int) -> float:
+def best_of(fn, repeat: int, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return min(times)
 
 
@@ -79,10 +79,12 @@ def main() -> None:
         g = validate(chain(n), reg)
         cold = best_of(lambda: run_graph(g, cache=cache, force=True), 1)
         warm = best_of(lambda: run_graph(g, cache=cache), 3 if args.tiny else 10)
+        warm_cpu = best_of(lambda: run_graph(g, cache=cache), 3 if args.tiny else 10, clock=time.process_time)
         per_node_ms = warm / n * 1e3
         lines += [f"- {n}-node chain, all hits: {warm * 1e3:.1f} ms total, **{per_node_ms:.2f} ms per cached node** "
-                  f"(target < 5 ms); cold (every node runs and stores): {cold * 1e3:.1f} ms"]
-        print(f"cached chain: {per_node_ms:.2f} ms/node")
+                  f"(target < 5 ms; CPU time of all threads {warm_cpu / n * 1e3:.2f} ms per node, which load from "
+                  f"other jobs inflates less); cold (every node runs and stores): {cold * 1e3:.1f} ms"]
+        print(f"cached chain: {per_node_ms:.2f} ms/node wall, {warm_cpu / n * 1e3:.2f} ms/node CPU")
         lines += _key_cost(reg, 3 if args.tiny else 20)
         demo = args.graph or str(ROOT / "graphs" / "quickstart.yaml")
         if Path(demo).exists():
@@ -99,7 +101,9 @@ def main() -> None:
                       f"→ **{cold_demo / warm_demo:.0f}× faster cached**; {warm_demo / len(dg.order) * 1e3:.2f} ms per "
                       f"cached node over its {len(dg.order)} nodes (lookups verify every blob's sha256)"]
             print(f"demo cold/cached: {cold_demo:.2f}s / {warm_demo * 1e3:.1f}ms")
-    lines += ["", f"Measured with `python benchmarks/engine.py{' --tiny' if args.tiny else ''}` on {os.cpu_count()} cores.", ""]
+    load = os.getloadavg()[0]
+    lines += ["", f"Measured with `python benchmarks/engine.py{' --tiny' if args.tiny else ''}` on {os.cpu_count()} cores, "
+              f"1-min load average {load:.1f} at the end.", ""]
     out = ROOT / "benchmarks" / "results" / ("engine_tiny.md" if args.tiny else "engine.md")
     out.parent.mkdir(exist_ok=True)
     out.write_text("\n".join(lines))

@@ -280,6 +280,7 @@ def reset_dependency_memo() -> None:
     global _pkg_dists
     _dist_memo.clear()
     _version_memo.clear()
+    _info_memo.clear()
     _closure_cache.clear()
     _pkg_dists = None
     importlib.invalidate_caches()
@@ -314,15 +315,29 @@ def dependency_versions(top_names: frozenset[str]) -> dict[str, str]:
         if d in done:
             continue
         done.add(d)
-        try:
-            dist = importlib.metadata.distribution(d)
-        except importlib.metadata.PackageNotFoundError:
+        info = _dist_info(d)
+        if info is None:
             continue  # an unmet optional requirement is not loaded
-        out[d] = dist.version
-        todo += _requirements(dist)
+        out[d] = info[0]
+        todo += info[1]
     res = dict(sorted(out.items()))
     _dist_memo[top_names] = res
     return res
+
+
+_info_memo: dict[str, tuple[str, list[str]] | None] = {}
+
+
+def _dist_info(d: str) -> tuple[str, list[str]] | None:
+    """(version, required distribution names) of an installed distribution, read once per process."""
+    if d not in _info_memo:
+        try:
+            dist = importlib.metadata.distribution(d)
+        except importlib.metadata.PackageNotFoundError:
+            _info_memo[d] = None
+        else:
+            _info_memo[d] = (dist.version, _requirements(dist))
+    return _info_memo[d]
 
 
 def _requirements(dist) -> list[str]:
