@@ -16,6 +16,109 @@ from .errors import InputError
 
 _TIMESTAMP = "2000-01-01T00:00:00"  # fixed: equal models give equal files
 
+# presentation (colour) entities: XCAF writes them iterating a map keyed by shape addresses, so their
+# order, and so their numbers, differ between processes; _canonical_styles renumbers them
+_STYLE_TYPES = frozenset({
+    "MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION", "STYLED_ITEM", "OVER_RIDING_STYLED_ITEM",
+    "PRESENTATION_STYLE_ASSIGNMENT", "PRESENTATION_STYLE_BY_CONTEXT", "SURFACE_STYLE_USAGE",
+    "SURFACE_SIDE_STYLE", "SURFACE_STYLE_FILL_AREA", "FILL_AREA_STYLE", "FILL_AREA_STYLE_COLOUR",
+    "COLOUR_RGB", "DRAUGHTING_PRE_DEFINED_COLOUR", "CURVE_STYLE", "DRAUGHTING_PRE_DEFINED_CURVE_FONT",
+    "PRESENTATION_LAYER_ASSIGNMENT", "INVISIBILITY",
+})
+_TOKEN = re.compile(r"'(?:[^']|'')*'|#(\d+)")  # a quoted string (skipped) or a reference
+_ENTITY_START = re.compile(r"(?m)^(?=#\d+\s*=)")
+_STATICS_SET = False
+
+
+def _step_statics() -> None:
+    """OCCT's STEP writer settings are process-wide (Interface_Static): set them once, to the same
+    values for every writer, instead of per call (writers on two threads never see a half-set state)."""
+    global _STATICS_SET
+    if _STATICS_SET:
+        return
+    from OCP.Interface import Interface_Static
+    from OCP.STEPCAFControl import STEPCAFControl_Controller
+    from OCP.STEPControl import STEPControl_Controller
+
+    STEPControl_Controller.Init_s()
+    STEPCAFControl_Controller.Init_s()
+    Interface_Static.SetIVal_s("write.surfacecurve.mode", 1)
+    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+    Interface_Static.SetCVal_s("write.step.unit", "MM")
+    _STATICS_SET = True
+
+
+def _refs(body: str) -> list[int]:
+    return [int(m.group(1)) for m in _TOKEN.finditer(body) if m.group(1)]
+
+
+def _canonical_styles(text: str) -> str:
+    """Renumber the presentation entities of a STEP file in a canonical order.
+
+    Every other entity keeps its number (their order comes from the model, which is deterministic).
+    Style trees are ordered by their content with references to geometry kept as numbers, then numbered
+    depth-first into the same set of numbers they had, so equal models give byte-identical files.
+    """
+    start = text.find("\nDATA;")
+    end = text.find("\nENDSEC;", start)
+    if start < 0 or end < 0:
+        return text
+    data = text[start + len("\nDATA;"):end]
+    chunks = _ENTITY_START.split(data)
+    lead, ents = chunks[0], {}
+    for c in chunks[1:]:
+        n = int(c[1:c.index("=")].strip())
+        ents[n] = c
+    kind = {}
+    for n, body in ents.items():
+        m = re.match(r"#\d+\s*=\s*\(?\s*([A-Z_0-9]+)", body)
+        kind[n] = m.group(1) if m else ""
+    unstable = {n for n in ents if kind[n] in _STYLE_TYPES}
+    if not unstable:
+        return text
+    refs = {n: _refs(ents[n].split("=", 1)[1]) for n in unstable}
+    memo: dict[int, str] = {}
+
+    def key(n: int, depth: int = 0) -> str:
+        if n not in memo:
+            body = ents[n].split("=", 1)[1]
+            memo[n] = _TOKEN.sub(lambda m: m.group(0) if not m.group(1) or int(m.group(1)) not in unstable
+                                 or depth > 64 else "{" + key(int(m.group(1)), depth + 1) + "}", body)
+        return memo[n]
+
+    inner = {r for n in unstable for r in refs[n] if r in unstable}
+    roots = sorted((n for n in unstable if n not in inner), key=key)
+    order: list[int] = []
+    seen: set[int] = set()
+
+    def visit(n: int) -> None:
+        stack = [n]
+        while stack:
+            x = stack.pop()
+            if x in seen:
+                continue
+            seen.add(x)
+            order.append(x)
+            stack.extend(r for r in reversed(refs[x]) if r in unstable and r not in seen)
+
+    for r in roots:
+        visit(r)
+    for n in sorted(unstable - seen, key=key):  # cycles without a root (not written by OCCT)
+        visit(n)
+    new = dict(zip(order, sorted(unstable)))
+
+    def renumber(body: str) -> str:
+        return _TOKEN.sub(lambda m: m.group(0) if not m.group(1) or int(m.group(1)) not in new
+                          else f"#{new[int(m.group(1))]}", body)
+
+    out = {}
+    for n, body in ents.items():
+        nn = new.get(n, n)
+        head, eq, rest = body.partition("=")
+        out[nn] = f"#{nn} ={renumber(rest)}" if n in new else (head + eq + renumber(rest))
+    body = "".join(out[n] if out[n].endswith("\n") else out[n] + "\n" for n in sorted(out))
+    return text[:start + len("\nDATA;")] + lead + body[:-1] + text[end:]
+
 
 def _quiet():
     from OCP.Message import Message, Message_Gravity
@@ -55,9 +158,8 @@ def write_step_assembly(model, path) -> None:
     Written atomically; the product names in the written file are checked against the labels.
     """
     from OCP.IFSelect import IFSelect_ReturnStatus
-    from OCP.Interface import Interface_Static
     from OCP.Quantity import Quantity_Color, Quantity_TypeOfColor
-    from OCP.STEPCAFControl import STEPCAFControl_Controller, STEPCAFControl_Writer
+    from OCP.STEPCAFControl import STEPCAFControl_Writer
     from OCP.STEPControl import STEPControl_StepModelType
     from OCP.TCollection import TCollection_ExtendedString
     from OCP.TDataStd import TDataStd_Name
@@ -78,6 +180,7 @@ def write_step_assembly(model, path) -> None:
         atomic.write_bytes(path, source["bytes"])
         return
     _quiet()
+    _step_statics()
     doc = TDocStd_Document(TCollection_ExtendedString("XmlOcaf"))
     app = XCAFApp_Application.GetApplication_s()
     app.NewDocument(TCollection_ExtendedString("MDTV-XCAF"), doc)
@@ -114,9 +217,6 @@ def write_step_assembly(model, path) -> None:
     writer.SetNameMode(True)
     writer.SetLayerMode(False)
     _header(writer, model.name)
-    STEPCAFControl_Controller.Init_s()
-    Interface_Static.SetIVal_s("write.surfacecurve.mode", 1)
-    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
     if not writer.Transfer(doc, STEPControl_StepModelType.STEPControl_AsIs):
         raise InputError(f"{path}: OCP could not translate model '{model.name}' to STEP")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -132,10 +232,11 @@ def write_step_assembly(model, path) -> None:
 
 def _renumber_occurrences(path: Path) -> None:
     """OCP numbers NEXT_ASSEMBLY_USAGE_OCCURRENCE ids with a process-wide counter; renumber them 1..N
-    in file order so equal models give equal files."""
+    in file order, and put the colour entities in canonical order, so equal models give equal files."""
     text = path.read_text()
     counter = iter(range(1, 1 << 30))
     new = re.sub(r"NEXT_ASSEMBLY_USAGE_OCCURRENCE\('[^']*'", lambda _: f"NEXT_ASSEMBLY_USAGE_OCCURRENCE('{next(counter)}'", text)
+    new = _canonical_styles(new)
     if new != text:
         path.write_text(new)
 
@@ -279,16 +380,13 @@ def _wrap(shape):
 def write_step_shape(shape, path) -> None:
     """Write one shape (build123d or TopoDS) as STEP, atomically."""
     from OCP.IFSelect import IFSelect_ReturnStatus
-    from OCP.Interface import Interface_Static
-    from OCP.STEPControl import STEPControl_Controller, STEPControl_StepModelType, STEPControl_Writer
+    from OCP.STEPControl import STEPControl_StepModelType, STEPControl_Writer
 
     path = Path(path)
     s = _shape_of(shape, str(path))
     _quiet()
-    STEPControl_Controller.Init_s()
+    _step_statics()
     writer = STEPControl_Writer()
-    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
-    Interface_Static.SetCVal_s("write.step.unit", "MM")
     if writer.Transfer(s, STEPControl_StepModelType.STEPControl_AsIs) != IFSelect_ReturnStatus.IFSelect_RetDone:
         raise InputError(f"{path}: OCP could not translate the shape to STEP")
     path.parent.mkdir(parents=True, exist_ok=True)
