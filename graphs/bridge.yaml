@@ -22,6 +22,7 @@ nodes:
   prim_score: {op: evaluate.primitives, inputs: {primitives: primitives, samples: rsamples, reference: mesh}}
   diagnosis:  {op: diagnose.gaussians, inputs: {gaussians: fitted, reference: mesh, cameras: cameras}}
   report:     {op: report.html, inputs: {gt: gt, pred: pred, image_metrics: images, mesh_metrics: geometry,
-                                         primitive_metrics: prim_score, diagnostics: diagnosis},
+                                         primitive_metrics: prim_score, diagnostics: diagnosis, reference: mesh,
+                                         extracted: repaired, samples: rsamples, primitives: primitives, brep: brep},
                params: {title: "splatbridge bridge: planetary gearbox"}}
 outputs: [fitted, repaired, brep, images, geometry, prim_score, diagnosis, report]

@@ -11,6 +11,10 @@ from splatbridge.artifacts.metrics import psnr_from_mse
 
 
 
+HELD_OUT_COLOUR = "#d62728"  # held-out (test) views in every per-view chart, table and grid
+TRAIN_COLOUR = "#4c78a8"
+
+
 def part_palette(n: int) -> np.ndarray:
     """(n, 3) float RGB in [0, 1], the same colours for the same part ids in every figure."""
     import matplotlib
@@ -49,8 +53,10 @@ def psnr_per_view(gt: RenderSet, pred: RenderSet) -> np.ndarray:
     return psnr_from_mse(mse)
 
 
-def render_grid(gt: RenderSet | None, pred: RenderSet | None, *, max_views: int = 6) -> tuple[bytes, list[str], float]:
-    """PNG of rows = views, columns = GT | prediction | |error| heatmap | parts; returns (png, column names, error max)."""
+def render_grid(gt: RenderSet | None, pred: RenderSet | None, *, max_views: int = 6,
+                held_out: np.ndarray | None = None) -> tuple[bytes, list[str], float]:
+    """PNG of rows = views, columns = GT | prediction | |error| heatmap | parts; returns (png, column names, error max).
+    ``held_out`` (C,) bool marks held-out views in the row labels (red)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -88,14 +94,15 @@ def render_grid(gt: RenderSet | None, pred: RenderSet | None, *, max_views: int 
         for a in axes[r]:
             a.set_xticks([])
             a.set_yticks([])
-        axes[r, 0].set_ylabel(f"view {v}")
+        held = held_out is not None and v < len(held_out) and bool(held_out[v])
+        axes[r, 0].set_ylabel(f"view {v}" + (" (held-out)" if held else ""), color=HELD_OUT_COLOUR if held else "black")
     for c, name in enumerate(cols):
         axes[0, c].set_title(name)
     return _png(fig), cols, err_max
 
 
 def bar_plot(labels: list[str], values: list[float], *, ylabel: str, title: str, ref_line: float | None = None,
-             colors: list[str] | None = None) -> bytes:
+             colors: list[str] | None = None, legend: dict[str, str] | None = None) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -110,5 +117,9 @@ def bar_plot(labels: list[str], values: list[float], *, ylabel: str, title: str,
     ax.set_title(title)
     if ref_line is not None:
         ax.axhline(ref_line, color="#d62728", ls="--", lw=1)
+    if legend:
+        from matplotlib.patches import Patch
+
+        ax.legend(handles=[Patch(color=c, label=k) for k, c in legend.items()], loc="lower right", fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     return _png(fig)

@@ -11,7 +11,7 @@ from PIL import Image
 from splatbridge import InputError
 from splatbridge.artifacts import Metrics, RenderSet, Report
 from splatbridge.nodes.report import inject_run_section, run_section_html
-from splatbridge.nodes.report.html import RUN_BEGIN, html_report
+from splatbridge.nodes.report.html import RUN_BEGIN, html_report, seed_diagnosis
 
 
 class _Page(HTMLParser):
@@ -103,7 +103,8 @@ def report(inputs):
 def test_op_is_registered():
     spec = html_report.__splatbridge__
     assert spec.op == "report.html" and spec.output is Report
-    assert [i.name for i in spec.inputs] == ["gt", "pred", "image_metrics", "mesh_metrics", "primitive_metrics", "diagnostics"]
+    assert [i.name for i in spec.inputs] == ["gt", "pred", "image_metrics", "mesh_metrics", "primitive_metrics", "diagnostics",
+                                             "reference", "extracted", "samples", "primitives", "brep"]
     assert all(i.optional for i in spec.inputs)
 
 
@@ -141,7 +142,7 @@ def test_tables_hold_the_metrics(report, inputs):
     assert psnr == pytest.approx(10 * np.log10(1 / mse), rel=1e-3)
     assert "Primitive metrics" not in by
     diag_pres = [p for p in page.pres if p["class"] == "diagnosis"]
-    assert [p["text"] for p in diag_pres] == diag.notes
+    assert [p["text"] for p in diag_pres] == [seed_diagnosis(n) for n in diag.notes]  # the seed's template
 
 
 def test_empty_report_and_partial_inputs(inputs):
