@@ -28,7 +28,7 @@ NORMAL_NOISE_FACTOR = 3.0  # normal threshold: 3 σ of the normals' noise ...
 NORMAL_MIN_DEG, NORMAL_MAX_DEG = 10.0, float(np.degrees(np.arccos(0.9)))  # ... within 10° and CGAL's |cos| 0.9
 _NOISE_K = 12  # neighbours of the local-plane noise estimate
 _NOISE_QUERIES = 4000  # points (evenly strided) that enter the spacing and noise estimates
-_NORMAL_K = 16  # neighbours of the PCA normal estimate for points without normals
+_NORMAL_K = 8  # neighbours of the PCA normal estimate for points without normals
 
 
 def check_samples(samples: SurfaceSamples, where: str, min_n: int = 10) -> None:

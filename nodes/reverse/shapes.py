@@ -206,32 +206,38 @@ def candidates(kind: str, P: np.ndarray, N: np.ndarray, scale: float):
         # face the tube's centre line (the inside of a pipe bend): orient the sample's normals like its first
         # (unoriented input), solve both ways and keep the better fit per candidate
         N = N * np.where((N * N[:, :1]).sum(-1, keepdims=True) < 0, -1.0, 1.0)
-        pa, oka, fa = _torus_candidates(P, N, scale)
-        pb, okb, fb = _torus_candidates(P, -N, scale)
-        use_b = okb & (~oka | (fb < fa))
-        return np.where(use_b[:, None], pb, pa), oka | okb
+        return _torus_candidates(P, N, scale)[:2]
     raise ValueError(kind)
+
+
+def _cross(a, b):
+    """np.cross for (…, 3) arrays without its axis shuffling (a hot spot of the candidate search)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
 def _circle3(c1, c2, c3):
     """Circle through three points (…, 3): centre, unit normal, radius, ok."""
     a, b = c2 - c1, c3 - c1
-    n = np.cross(a, b)
+    n = _cross(a, b)
     nn = (n * n).sum(-1)
     ok = nn > 1e-18
     nn = np.where(ok, nn, 1.0)
-    centre = c1 + (np.cross(n, a) * (b * b).sum(-1, keepdims=True) + np.cross(b, n) * (a * a).sum(-1, keepdims=True)) / (2 * nn[..., None])
+    centre = c1 + (_cross(n, a) * (b * b).sum(-1, keepdims=True) + _cross(b, n) * (a * a).sum(-1, keepdims=True)) / (2 * nn[..., None])
     return centre, n / np.sqrt(nn)[..., None], np.linalg.norm(c1 - centre, axis=-1), ok
 
 
-def _torus_candidates(P, N, scale, n_grid: int = 32, n_refine: int = 18):
+def _torus_candidates(P, N, scale, n_grid: int = 32, n_refine: int = 11):
     """Torus from 4 points + normals: the tube centres p - r·n lie on the spine circle.
 
     For a trial minor radius r the first three tube centres fix the circle; r is found as the root of
     the fourth centre's distance to that circle (log grid, then golden-section refinement per candidate).
     """
+    Nuse = N
+
     def resid(r):  # r (B, G) -> residual (B, G)
-        C = P[:, None, :, :] - r[..., None, None] * N[:, None, :, :]  # (B, G, 4, 3)
+        C = P[:, None, :, :] - r[..., None, None] * Nuse[:, None, :, :]  # (B, G, 4, 3)
         cen, w, R, ok = _circle3(C[:, :, 0], C[:, :, 1], C[:, :, 2])
         v = C[:, :, 3] - cen
         h = (v * w).sum(-1)
@@ -244,6 +250,11 @@ def _torus_candidates(P, N, scale, n_grid: int = 32, n_refine: int = 18):
     grid = np.geomspace(1e-3 * scale, 0.5 * scale, n_grid)
     rr = np.broadcast_to(grid, (B, n_grid))
     res, _, _, _ = resid(rr)
+    Nuse = -N  # the other side: normals facing the tube's centre line
+    res_in, _, _, _ = resid(rr)
+    inward = res_in.min(1) < res.min(1)
+    res = np.where(inward[:, None], res_in, res)
+    Nuse = np.where(inward[:, None, None], -N, N)
     k = np.argmin(res, axis=1)
     lo = grid[np.maximum(k - 1, 0)]
     hi = grid[np.minimum(k + 1, n_grid - 1)]
