@@ -66,6 +66,10 @@ def _check(means, quats, scales, opacities, colors, viewmats, Ks, width, height,
             p.append(f"'{name}' must be float32 (as in gsplat), got {t.dtype}")
     if p:
         return p
+    for name, t in tensors.items():
+        bad = int((~torch.isfinite(t.detach())).sum())
+        if bad:
+            p.append(f"'{name}' has {bad} non-finite value{'s' if bad > 1 else ''} (NaN or inf)")
     if means.dim() != 2 or means.shape[-1] != 3:
         extra = " (leading batch dimensions are not supported: loop over batches)" if means.dim() > 2 else ""
         p.append(f"'means' must be (N, 3), got {_shape(means)}{extra}")

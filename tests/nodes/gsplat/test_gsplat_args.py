@@ -51,6 +51,10 @@ def test_shape_and_dtype_problems_listed_together():
         rasterization(**dict(s, colors=torch.zeros(20, 9, 3)), sh_degree=3)
     with pytest.raises(InputError, match="'backgrounds' must be"):
         rasterization(**s, backgrounds=torch.zeros(2, 4))
+    nan_means = s["means"].clone()
+    nan_means[3, 1] = float("nan")
+    with pytest.raises(InputError, match="'means' has 1 non-finite value"):
+        rasterization(**dict(s, means=nan_means))
 
 
 def test_empty_and_fully_culled_scenes():
