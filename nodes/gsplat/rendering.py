@@ -7,6 +7,8 @@ implement raise one ``InputError`` naming all of them; none is ignored.
 
 from __future__ import annotations
 
+import numbers
+
 import torch
 
 from splatbridge import InputError
@@ -105,7 +107,7 @@ def _check(means, quats, scales, opacities, colors, viewmats, Ks, width, height,
             p.append(f"sh_degree={sh_degree} needs K >= {(sh_degree + 1) ** 2} SH coefficients, got K = "
                      f"{colors.shape[-2]}")
     for name, v in (("width", width), ("height", height), ("tile_size", tile_size)):
-        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+        if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v <= 0:
             p.append(f"'{name}' must be a positive int, got {v!r}")
     if render_mode not in RENDER_MODES:
         p.append(f"render_mode must be one of {', '.join(RENDER_MODES)}, got {render_mode!r}")
@@ -160,6 +162,7 @@ def rasterization(
                          + "\nSee docs/gsplat_on_cpu.md for what this CPU backend supports.")
 
     N, C = means.shape[0], viewmats.shape[0]
+    width, height, tile_size = int(width), int(height), int(tile_size)
     antialiased = rasterize_mode == "antialiased"
     opts = dict(eps2d=eps2d, near_plane=near_plane, far_plane=far_plane, radius_clip=radius_clip,
                 calc_compensations=antialiased)
