@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -81,7 +82,29 @@ def time_native(s, w2c, Kt, res, cot, reps):
     return {"fwd": min(fw), "bwd": min(bw)}
 
 
-def run(configs, sample_tiles, reps, batch_cfg):
+def time_fit_step(n, res, steps):
+    """Median seconds of one training step (rasterization, L1 loss, backward, Adam over 5 tensors; 1 camera)."""
+    s, w2c, Kt = RB.scene(n, res, seed=2)
+    g = gsplat_args(s, w2c, Kt)
+    params = {"means": g["means"], "quats": g["quats"], "scales": s["log_scales"], "opacities": s["logit_opacities"],
+              "colors": g["colors"]}
+    params = {k: torch.nn.Parameter(v.clone()) for k, v in params.items()}
+    opt = torch.optim.Adam(params.values(), lr=1e-3)
+    target = torch.rand(1, res, res, 3, generator=torch.Generator().manual_seed(0))
+    times = []
+    for _ in range(steps + 2):
+        t0 = time.perf_counter()
+        rc, _, _ = rasterization(params["means"], params["quats"], params["scales"].exp(),
+                                 torch.sigmoid(params["opacities"]), params["colors"], g["viewmats"], g["Ks"], res,
+                                 res, sh_degree=3, packed=False)
+        (rc - target).abs().mean().backward()
+        opt.step()
+        opt.zero_grad(set_to_none=True)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times[2:])
+
+
+def run(configs, sample_tiles, reps, batch_cfg, fit_cfg):
     rows = []
     load0 = os.getloadavg()
     for n, res, tiles in configs:
@@ -109,6 +132,9 @@ def run(configs, sample_tiles, reps, batch_cfg):
     many = time_ours(gsplat_args(s, w2c, Kt, C), res, cot_c, reps)
     batch = {"n": n, "res": res, "C": C, "one": one, "many": many}
     print(batch, flush=True)
+    fn, fres, fsteps = fit_cfg
+    batch["fit"] = (fn, fres, time_fit_step(fn, fres, fsteps))
+    print("fit step", batch["fit"], flush=True)
     return rows, batch, (load0, os.getloadavg())
 
 
@@ -135,6 +161,9 @@ def markdown(rows, batch, loads, tiny):
           f"{b['one']['fwd'] * 1e3:.0f} / {b['one']['bwd'] * 1e3:.0f} ms "
           f"({b['many']['fwd'] / (b['C'] * b['one']['fwd']):.2f}× / "
           f"{b['many']['bwd'] / (b['C'] * b['one']['bwd']):.2f}× of {b['C']} separate calls)."]
+    fn, fres, ft = b["fit"]
+    L += ["", f"Training step (rasterization + L1 loss + backward + Adam, SH degree 3, 1 camera) at {fn:,} Gaussians / "
+          f"{fres}²: {ft * 1e3:.0f} ms (median)."]
     return "\n".join(L)
 
 
@@ -156,10 +185,10 @@ def main(argv=None):
     ap.add_argument("--torch-tiles", type=int, default=None, help="64-px tiles timed for the peer (0 = all)")
     a = ap.parse_args(argv)
     if a.tiny:
-        configs, batch, reps = [(800, 64, 0)], (800, 64, 2), 1
+        configs, batch, fit, reps = [(800, 64, 0)], (800, 64, 2), (800, 32, 2), 1
     else:
-        configs, batch, reps = [(10_000, 256, 0), (100_000, 512, 6)], (30_000, 256, 4), a.reps
-    rows, b, loads = run(configs, a.torch_tiles, reps, batch)
+        configs, batch, fit, reps = [(10_000, 256, 0), (100_000, 512, 6)], (30_000, 256, 4), (30_000, 128, 20), a.reps
+    rows, b, loads = run(configs, a.torch_tiles, reps, batch, fit)
     md = markdown(rows, b, loads, a.tiny)
     print(md)
     if not a.tiny:
