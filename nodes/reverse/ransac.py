@@ -33,6 +33,7 @@ _SIMPLER = {"sphere": ("plane",), "cylinder": ("plane",), "cone": ("plane", "cyl
             "torus": ("plane", "sphere", "cylinder")}
 _SELECT_TIGHT = 0.25  # a plane with RMS below 0.25 ε is not challenged by curved types (a short band of a
 # cylinder is a sphere within ε too, so curved shapes always meet every rival)
+_MAX_RADIUS = 5.0  # curved fits with a radius above 5× the cloud's extent lose to a plane fit
 _SIMPLER_KEEP = 0.98  # a rival type must explain this share of the chosen one's inliers
 _RMS_SLACK, _RMS_FLOOR = 1.25, 0.02  # ... and have RMS <= 1.25 · best RMS + 0.02 ε to win by simplicity
 _REASSIGN_GAIN = 0.05  # a point moves to another primitive only when that is closer by 5 % of ε (no ping-pong
@@ -160,7 +161,12 @@ def _simpler_start(kind, simple, p, X):
     raise ValueError(simple)
 
 
-def _select_type(kind, p, pool, P, N, idx, eps, cos_min, rng, allowed):
+def _radius(t, q) -> float:
+    return float({"sphere": q[3] if len(q) > 3 else 0, "cylinder": q[6] if len(q) > 6 else 0,
+                  "torus": q[6] if len(q) > 6 else 0}.get(t, 0.0))
+
+
+def _select_type(kind, p, pool, P, N, idx, eps, cos_min, rng, allowed, size=np.inf):
     """Model selection on an accepted inlier set: refit every type (started from its best pool candidate,
     or from the complex shape for simpler types) and keep the simplest one whose RMS is within noise of
     the best. A short cylinder band is also a sphere, a plane patch a huge sphere: RMS tells them apart."""
@@ -199,7 +205,12 @@ def _select_type(kind, p, pool, P, N, idx, eps, cos_min, rng, allowed):
             if t not in fits or cand[1] < fits[t][1]:
                 fits[t] = cand
     frac_ref = fits[kind][2]
-    ok = {t: f for t, f in fits.items() if f[2] >= _SIMPLER_KEEP * frac_ref}
+    # a curved fit far larger than the whole cloud is a flat face in disguise (it also takes the start of
+    # a neighbouring fillet, which the plane cannot): it never wins while a plane fit exists
+    huge = {t for t, f in fits.items() if _radius(t, f[0]) > _MAX_RADIUS * size} if "plane" in fits else set()
+    ok = {t: f for t, f in fits.items() if f[2] >= _SIMPLER_KEEP * frac_ref and t not in huge}
+    if not ok:
+        ok = {t: f for t, f in fits.items() if t not in huge} or fits
     rms_min = min(f[1] for f in ok.values())
     for t in shapes.TYPES:  # simplest first
         if t in ok and ok[t][1] <= _RMS_SLACK * rms_min + _RMS_FLOOR * eps:
@@ -400,7 +411,7 @@ def _efficient_ransac(points, normals, *, epsilon, cluster_epsilon, normal_thres
         p = pool[t][i]
         idx = _inliers(t, p, P, N, epsilon, normal_threshold, cluster_epsilon)
         p, idx = _refit(t, p, P, N, idx, epsilon, normal_threshold, cluster_epsilon, rng)
-        t, p = _select_type(t, p, pool, P, N, idx, epsilon, normal_threshold, rng, types)
+        t, p = _select_type(t, p, pool, P, N, idx, epsilon, normal_threshold, rng, types, size)
         idx = _tight_inliers(t, p, P, N, idx, epsilon, normal_threshold, cluster_epsilon)
         if len(idx) < min_points:
             failures += 1
