@@ -231,16 +231,22 @@ def _cut_face(face, origin, normal, size):
 
 
 class FuseFailed(Exception):
-    """OCP's General Fuse did not finish on a set of faces (IsDone false, or a Standard_Failure raised)."""
+    """OCP's General Fuse did not finish on a set of faces: IsDone false, a Standard_Failure raised, its CPU
+    budget spent, or its process crashed."""
 
 
-def general_fuse(faces: list, fuzzy: float):
-    """(builder or None, fused shape) of OCP's General Fuse of ``faces`` at ``fuzzy``; FuseFailed if it fails."""
+# CPU time is the budget (the result must not depend on how busy the machine is); the wall-clock limit only
+# catches a child that stopped using CPU: this x the CPU budget + FUSE_WALL_SLACK_S (measured: load 16 on
+# 2 cores stretched one General Fuse 16x, 7.8 CPU s in 126 s)
+FUSE_WALL_FACTOR = 40.0
+FUSE_WALL_SLACK_S = 60.0
+
+
+def _fuse_in_process(faces: list, fuzzy: float):
     from OCP.BRepAlgoAPI import BRepAlgoAPI_BuilderAlgo
     from OCP.collections import List_TopoDS_Shape
+    from OCP.TopoDS import TopoDS
 
-    if len(faces) == 1:
-        return None, faces[0]
     args = List_TopoDS_Shape()
     for f in faces:
         args.Append(f)
@@ -254,48 +260,142 @@ def general_fuse(faces: list, fuzzy: float):
         raise FuseFailed(f"{type(exc).__name__}: {exc}") from None
     if not gf.IsDone():
         raise FuseFailed("IsDone() is false")
-    return gf, gf.Shape()
+    frags = [[TopoDS.Face(x) for x in (gf.Modified(f) if gf.HasModified() else [])] or [f] for f in faces]
+    return frags, gf.Shape()
 
 
-def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None) -> tuple[list[int], list[int], int]:
-    """(kept, dropped, fuse calls): the faces, taken in ``order``, that General Fuse accepts together.
+def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
+    """_fuse_in_process in a forked child limited to ``cpu_budget_s`` CPU seconds (RLIMIT_CPU); the
+    fragments come back through a BRep file, in input order. A crash or an overrun is a FuseFailed."""
+    import json
+    import math
+    import os
+    import resource
+    import signal
+    import tempfile
+    import time
+
+    from OCP.BRep import BRep_Builder
+    from OCP.BRepTools import BRepTools
+    from OCP.TopoDS import TopoDS_Compound, TopoDS_Shape
+
+    with tempfile.TemporaryDirectory(prefix="splatbridge-fuse-") as tmp:
+        shape_path, status_path = os.path.join(tmp, "fragments.brep"), os.path.join(tmp, "status.json")
+        pid = os.fork()
+        if pid == 0:  # child: no Python cleanup, no progress events; only the fuse and two files
+            code = 1
+            try:
+                import faulthandler
+
+                faulthandler.disable()  # a crash is reported by the parent, not as a dump of every module
+                lim = max(1, int(math.ceil(cpu_budget_s)))
+                resource.setrlimit(resource.RLIMIT_CPU, (lim, lim + 5))
+                try:
+                    frags, _ = _fuse_in_process(faces, fuzzy)
+                    comp, b = TopoDS_Compound(), BRep_Builder()
+                    b.MakeCompound(comp)
+                    for fl in frags:
+                        for fr in fl:
+                            b.Add(comp, fr)
+                    BRepTools.Write_s(comp, shape_path)
+                    status = {"counts": [len(fl) for fl in frags]}
+                except FuseFailed as exc:
+                    status = {"failed": str(exc)}
+                with open(status_path, "w") as fh:
+                    json.dump(status, fh)
+                code = 0
+            finally:
+                os._exit(code)
+        wall = FUSE_WALL_FACTOR * cpu_budget_s + FUSE_WALL_SLACK_S
+        deadline = time.monotonic() + wall
+        while True:
+            done, st = os.waitpid(pid, os.WNOHANG)
+            if done:
+                break
+            if time.monotonic() > deadline:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                raise FuseFailed(f"did not finish within {wall:.0f} s wall clock")
+            time.sleep(0.05)
+        if os.WIFSIGNALED(st):
+            sig = os.WTERMSIG(st)
+            if sig in (signal.SIGXCPU, signal.SIGKILL):
+                raise FuseFailed(f"did not finish within its budget of {cpu_budget_s:g} CPU s")
+            raise FuseFailed(f"crashed ({signal.Signals(sig).name})")
+        if not os.path.exists(status_path):
+            raise FuseFailed(f"its process exited with status {os.WEXITSTATUS(st)} and no result")
+        with open(status_path) as fh:
+            status = json.load(fh)
+        if "failed" in status:
+            raise FuseFailed(status["failed"])
+        shape = TopoDS_Shape()
+        BRepTools.Read_s(shape, shape_path, BRep_Builder())
+    flat = _faces_of(shape)
+    counts = status["counts"]
+    if len(flat) != sum(counts):
+        raise FuseFailed(f"its result read back with {len(flat)} faces, {sum(counts)} written")
+    starts = np.cumsum([0] + counts)
+    return [flat[a:b] for a, b in zip(starts[:-1], starts[1:])], shape
+
+
+def general_fuse(faces: list, fuzzy: float, cpu_budget_s: float | None = None):
+    """(fragments of each input face, in order; the fused shape) of OCP's General Fuse of ``faces`` at
+    ``fuzzy``. With ``cpu_budget_s`` it runs in a forked process limited to that much CPU time (General
+    Fuse cannot be interrupted in-process, and near-coincident noisy faces can keep it busy for many
+    minutes). Raises FuseFailed when it does not finish."""
+    if len(faces) == 1:
+        return [[faces[0]]], faces[0]
+    if cpu_budget_s is None:
+        return _fuse_in_process(faces, fuzzy)
+    return _fuse_forked(faces, fuzzy, cpu_budget_s)
+
+
+def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None,
+                   max_calls: int | None = None) -> tuple[list[int], dict[int, str], int]:
+    """(kept, {dropped face: why}, fuse calls): the faces, taken in ``order``, that General Fuse accepts together.
 
     Faces are added in bisected chunks: a chunk that fuses with those kept so far is kept whole; one that
     does not is split in halves and each half tried again, down to single faces, which are dropped. With k
     offending faces among n this costs O(k log n) extra fuses; a face that conflicts with an earlier
-    (larger) one is the one dropped."""
+    (larger) one is the one dropped. After ``max_calls`` fuses the faces not yet tried are dropped too."""
     fuse = fuse or general_fuse
     kept: list[int] = []
-    dropped: list[int] = []
+    dropped: dict[int, str] = {}
     calls = 0
 
-    def fuses(idx: list[int]) -> bool:
+    def fuses(idx: list[int]) -> str | None:
         nonlocal calls
         calls += 1
         try:
             fuse([faces[i] for i in idx], fuzzy)
-            return True
-        except FuseFailed:
-            return False
+            return None
+        except FuseFailed as exc:
+            return str(exc)
 
-    def add(chunk: list[int], known_bad: bool = False) -> None:
+    def add(chunk: list[int], why: str | None = None) -> None:
         if not chunk:
             return
-        if not known_bad and fuses(kept + chunk):
-            kept.extend(chunk)
+        if max_calls is not None and calls >= max_calls:
+            for k in chunk:
+                dropped[k] = f"not tried: the {max_calls} General Fuse tries allowed for the search were spent"
             return
+        if why is None:
+            why = fuses(kept + chunk)
+            if why is None:
+                kept.extend(chunk)
+                return
         if len(chunk) == 1:
-            dropped.append(chunk[0])
+            dropped[chunk[0]] = f"OCP General Fuse fails when this face joins the {len(kept)} kept face(s): {why}"
             return
         h = len(chunk) // 2
         add(chunk[:h])
         add(chunk[h:])
 
-    add(list(order), known_bad=True)  # called only once the whole set has failed
+    add(list(order), why="the whole set failed")  # called only once the whole set has failed
     return kept, dropped, calls
 
 
-def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support, tolerance, fuzzy):
+def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support, tolerance, fuzzy, cpu_budget_s=None):
     """General Fuse at one fuzzy value, keep supported fragments, sew; returns (shape, info)."""
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid, BRepBuilderAPI_Sewing
     from OCP.BRepCheck import BRepCheck_Analyzer
@@ -306,13 +406,11 @@ def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support,
     from OCP.TopoDS import TopoDS
 
     progress(1, 4, "intersecting faces")
-    gf, result = general_fuse(faces, fuzzy)
+    frags_of, result = general_fuse(faces, fuzzy, cpu_budget_s)
     BRepMesh_IncrementalMesh(result, max(margin / 8, 1e-6), False, 0.3, False)
     progress(2, 4, "selecting fragments")
     kept, kept_types, dropped = [], [], 0
-    for k, f in enumerate(faces):
-        frags = list(gf.Modified(f)) if gf is not None and gf.HasModified() else []
-        frags = frags or [f]
+    for k, frags in enumerate(frags_of):
         for fr in frags:
             fr = TopoDS.Face(fr)
             T = face_triangles(fr)
@@ -378,7 +476,7 @@ def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support,
 
 
 def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, margin: float, support_distance: float,
-             min_support: float, tolerance: float):
+             min_support: float, tolerance: float, cpu_budget_s: float | None = None):
     """Faces with margins, tangent cuts, then General Fuse + fragment selection + sewing, trying a few fuzzy
     values (the first that gives a solid wins); returns (TopoDS shape, info dict)."""
     faces, trees = [], []
@@ -397,34 +495,39 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     kw = dict(margin=margin, support_distance=support_distance, min_support=min_support, tolerance=tolerance)
     attempts, failures = [], []
 
-    def attempt(sub: list[int], fuzzy: float) -> bool:
+    def attempt(sub: list[int], fuzzy: float) -> str | None:
+        """None when it gave a shape (appended to attempts), else General Fuse's failure."""
         try:
             shape, info = _fuse_and_sew([faces[i] for i in sub], [trees[i] for i in sub], [items[i] for i in sub],
-                                        fuzzy=fuzzy, **kw)
+                                        fuzzy=fuzzy, cpu_budget_s=cpu_budget_s, **kw)
         except FuseFailed as exc:
             failures.append(f"fuzzy {fuzzy:.3g}, {len(sub)} faces: {exc}")
-            return False
+            return str(exc)
         info["tangent_cuts"] = len(cuts) // 2
         attempts.append((shape, info, sub))
-        return info["is_solid"]
+        return None
 
     everything = list(range(len(faces)))
     for fuzzy in fuzzies:
-        if attempt(everything, fuzzy):
+        why = attempt(everything, fuzzy)
+        if why is None and attempts[-1][1]["is_solid"]:
+            break
+        if why is not None and "budget" in why:  # a larger fuzzy value makes it no faster
+            fuzzies = fuzzies[: fuzzies.index(fuzzy) + 1]
             break
     dropped: list[dict] = []
     if not attempts:  # General Fuse failed at every fuzzy value: find the faces it fails on, keep the rest
         order = sorted(everything, key=lambda k: -len(items[k]["inliers"]))  # large regions first: kept first
+        max_calls = 4 * int(np.ceil(np.log2(len(faces) + 1))) + 8
         for fuzzy in fuzzies:
             progress(1, 4, f"General Fuse failed on all {len(faces)} faces; bisecting at fuzzy {fuzzy:.3g}")
-            kept, bad, calls = fusible_subset(faces, order, fuzzy)
+            kept, bad, calls = fusible_subset(faces, order, fuzzy, max_calls=max_calls,
+                                              fuse=lambda fs, z: general_fuse(fs, z, cpu_budget_s))
             if kept:
                 attempt(sorted(kept), fuzzy)
             if attempts:
-                n_kept = len(kept)
                 dropped = [{"primitive": k, "type": items[k]["type"], "n_inliers": len(items[k]["inliers"]),
-                            "why": f"OCP General Fuse fails when this face joins the {n_kept} kept face(s) "
-                                   f"(fuzzy {fuzzy:.3g}, {calls} fuse tries)"} for k in sorted(bad)]
+                            "why": f"{bad[k]} (fuzzy {fuzzy:.3g}, search of {calls} fuse tries)"} for k in sorted(bad)]
                 break
     if not attempts:
         raise NodeError("reverse.brep: OCP General Fuse of the primitive faces failed at every fuzzy value, and "
@@ -438,7 +541,7 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     if dropped:
         info["n_primitives"] = len(items)
         info["why_not_solid"] = (info["why_not_solid"] + "; " if info["why_not_solid"] else "") + (
-            f"{len(dropped)} primitive face(s) dropped because OCP General Fuse fails with them: "
+            f"{len(dropped)} primitive face(s) dropped because OCP General Fuse fails with them or ran out of budget: "
             + ", ".join(f"#{d['primitive']} {d['type']}" for d in dropped))
     progress(4, 4, "done")
     return shape, info
@@ -453,6 +556,7 @@ def brep(
     support_distance: Annotated[float | None, Field(gt=0, description="a fragment point is supported within this distance of an inlier, scene units; None: 3× the median sample spacing")] = None,
     min_support: Annotated[float, Field(gt=0, lt=1, description="share of a fragment's area that must be supported to keep it")] = 0.5,
     tolerance: Annotated[float | None, Field(gt=0, description="fuse and sewing tolerance, scene units; None: 1e-4 of the bbox diagonal")] = None,
+    fuse_cpu_budget_s: Annotated[float | None, Field(gt=0, description="CPU seconds one OCP General Fuse may take (it runs in a forked process); over it counts as a failure, and the faces it cannot fuse in time are dropped; None: unlimited, in-process")] = 120.0,
 ) -> BRep:
     """Build an analytic B-rep (one face per primitive region, edges from face/face intersections).
 
@@ -494,6 +598,6 @@ def brep(
     import build123d as bd
 
     shape, info = assemble(primitives.items, P, samples.normals, margin=margin, support_distance=support_distance,
-                           min_support=min_support, tolerance=tol)
+                           min_support=min_support, tolerance=tol, cpu_budget_s=fuse_cpu_budget_s)
     info.update(margin=margin, support_distance=support_distance, tolerance=tol)
     return BRep(bd.Shape.cast(shape), info)

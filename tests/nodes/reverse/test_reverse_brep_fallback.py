@@ -33,7 +33,11 @@ def test_bisection_drops_exactly_the_offending_faces():
     assert sorted(dropped) == [9, 11] and sorted(kept) == [k for k in faces if k not in (9, 11)]
     assert n == len(calls) <= 2 * 2 * int(np.ceil(np.log2(16))) + 2  # O(k log n), not n^2
     fuse, _ = _fake_fuse()
-    assert fusible_subset(faces, faces, 0.0, fuse=fuse)[:2] == (faces, [])  # nothing bad: nothing dropped
+    assert fusible_subset(faces, faces, 0.0, fuse=fuse)[:2] == (faces, {})  # nothing bad: nothing dropped
+    fuse, calls = _fake_fuse(bad_alone=[15])
+    kept, dropped, n = fusible_subset(faces, faces, 0.0, fuse=fuse, max_calls=3)  # search cut short
+    assert n == 3 and kept == list(range(12))  # 0-7 and 8-11 fused; then the 3 tries are spent
+    assert sorted(dropped) == [12, 13, 14, 15] and all(w.startswith("not tried") for w in dropped.values())
 
 
 @pytest.fixture(scope="module")
@@ -51,10 +55,10 @@ def test_brep_survives_general_fuse_failing_at_every_fuzzy_value(cone_fit, monke
     real = brep_mod.general_fuse
     plane = next(k for k, it in enumerate(prim.items) if it["type"] == "plane")
 
-    def fuse(faces, fuzzy):  # OCP fails whenever the base disk takes part
+    def fuse(faces, fuzzy, cpu_budget_s=None):  # OCP fails whenever the base disk takes part
         if len(faces) > 1 and any(brep_mod._surface_type(f) == "plane" for f in faces):
             raise FuseFailed("IsDone() is false")
-        return real(faces, fuzzy)
+        return real(faces, fuzzy, cpu_budget_s)
 
     monkeypatch.setattr(brep_mod, "general_fuse", fuse)
     b = brep(prim, samples)
@@ -65,7 +69,7 @@ def test_brep_survives_general_fuse_failing_at_every_fuzzy_value(cone_fit, monke
     assert all("2 faces: IsDone() is false" in f for f in info["fuse_failures"])
     (d,) = info["dropped_primitives"]
     assert d["primitive"] == plane and d["type"] == "plane" and d["n_inliers"] == len(prim.items[plane]["inliers"])
-    assert d["why"].startswith("OCP General Fuse fails when this face joins the 1 kept face(s)")
+    assert d["why"].startswith("OCP General Fuse fails when this face joins the 1 kept face(s): IsDone() is false")
     assert f"#{plane} plane" in info["why_not_solid"] and info["n_primitives"] == 2
 
 
@@ -78,7 +82,7 @@ def test_brep_without_failures_reports_nothing_dropped(cone_fit):
 def test_brep_fails_only_when_no_face_can_be_kept(cone_fit, monkeypatch):
     samples, prim = cone_fit
 
-    def never(faces, fuzzy):
+    def never(faces, fuzzy, cpu_budget_s=None):
         raise FuseFailed("IsDone() is false")
 
     monkeypatch.setattr(brep_mod, "general_fuse", never)  # even a single face (cannot happen with OCP)
@@ -99,3 +103,39 @@ def test_brep_invalid_input_names_the_input(cone_fit):
     bad.points[[3, 7]] = np.nan  # past the artifact's own check, as a plugin could hand it over
     with pytest.raises(InputError, match="input 'samples': 2 of 6000 points are NaN or infinite"):
         brep(prim, bad)
+
+
+def _cone_faces(cone_fit):
+    samples, prim = cone_fit
+    P = samples.points
+    return [brep_mod.primitive_face(it, P[np.asarray(it["inliers"])], 5.0) for it in prim.items]
+
+
+def test_budgeted_fuse_in_a_child_matches_the_in_process_fuse(cone_fit):
+    faces = _cone_faces(cone_fit)
+    here, _ = brep_mod.general_fuse(faces, 1e-3)
+    there, shape = brep_mod.general_fuse(faces, 1e-3, cpu_budget_s=60)
+    assert [len(f) for f in there] == [len(f) for f in here] and sum(map(len, here)) > len(faces)
+    assert sum(brep_mod._area(f) for fl in there for f in fl) == pytest.approx(sum(brep_mod._area(f) for fl in here for f in fl), rel=1e-9)
+
+
+def test_budgeted_fuse_overrun_and_crash_are_failures(cone_fit, monkeypatch):
+    import os
+    import signal
+
+    faces = _cone_faces(cone_fit)
+
+    def spin(faces, fuzzy):  # runs in the forked child: burns CPU until RLIMIT_CPU stops it
+        while True:
+            pass
+
+    monkeypatch.setattr(brep_mod, "_fuse_in_process", spin)
+    with pytest.raises(FuseFailed, match=r"did not finish within its budget of 1 CPU s"):
+        brep_mod.general_fuse(faces, 1e-3, cpu_budget_s=1)
+
+    def crash(faces, fuzzy):
+        os.kill(os.getpid(), signal.SIGSEGV)
+
+    monkeypatch.setattr(brep_mod, "_fuse_in_process", crash)
+    with pytest.raises(FuseFailed, match=r"crashed \(SIGSEGV\)"):
+        brep_mod.general_fuse(faces, 1e-3, cpu_budget_s=5)
