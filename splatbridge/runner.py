@@ -271,8 +271,10 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
             idents[name] = code_identity_of(b.spec)
         except SplatbridgeError as exc:
             ident_errors[name] = NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op)
-    if ident_errors and not keep_going:
-        raise next(iter(ident_errors.values()))
+    if ident_errors and not keep_going:  # every problem at once, before anything runs
+        if len(ident_errors) == 1:
+            raise next(iter(ident_errors.values()))
+        raise NodeError(f"{len(ident_errors)} nodes cannot be keyed:\n" + "\n".join(f"  - {e}" for e in ident_errors.values()))
 
     def failed_record(name: str, status: str, error: str | None, key: str = "") -> NodeRecord:
         b = graph.nodes[name]
