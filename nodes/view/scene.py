@@ -68,6 +68,7 @@ class Scene:
     layers: list[Layer]
     frame: str = "z_up"
     bbox: np.ndarray | None = None  # (2, 3) min/max of the geometry, scene units
+    camera_centres: np.ndarray | None = None  # (C, 3) every camera of the run: the start view avoids them
 
     @property
     def diagonal(self) -> float:
@@ -106,11 +107,18 @@ def splat_data(g) -> dict:
             "part_id": part, "part_names": names}
 
 
-def _part_rgb(names: list[str], colours) -> list[tuple[float, float, float]]:
-    from splatbridge.nodes.report.figures import part_palette
+_TAB10 = ((0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173), (0.839, 0.153, 0.157),
+          (0.580, 0.404, 0.741), (0.549, 0.337, 0.294), (0.890, 0.467, 0.761), (0.498, 0.498, 0.498),
+          (0.737, 0.741, 0.133), (0.090, 0.745, 0.812))  # = report.figures.part_palette's first 10, no matplotlib
 
+
+def _part_rgb(names: list[str], colours) -> list[tuple[float, float, float]]:
     if colours is not None and len(colours) >= len(names):
         return [tuple(float(c) for c in col[:3]) for col in colours[:len(names)]]
+    if len(names) <= len(_TAB10):
+        return list(_TAB10[:len(names)])
+    from splatbridge.nodes.report.figures import part_palette
+
     return [tuple(map(float, c)) for c in part_palette(len(names))]
 
 
@@ -206,6 +214,7 @@ def _safe(s: str) -> str:
 
 def _bbox(points: np.ndarray) -> np.ndarray | None:
     pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = pts[:: max(1, len(pts) // 50000)]  # a strided subset: percentiles barely move, startup stays fast
     pts = pts[np.all(np.isfinite(pts), 1)]
     if not len(pts):
         return None
@@ -663,9 +672,21 @@ def open_run(run_dir: Path, cache_dir: str | Path | None = None, *, workers: int
     if bbox is None:
         bbox = next((b for b in (layer_for(n, a, ctx, 1.0)[1] for n, a in arts.items()) if b is not None), None)
     scene = Scene(f"{rec.get('graph', 'run')} · {run_dir}", layers, _frame_of(arts.values()), bbox)
+    scene.camera_centres = _camera_centres(arts.values())
     _rebind_diag(scene, ctx)
     _choose_visible(scene, set(rec.get("outputs", [])))
     return scene
+
+
+def _camera_centres(arts) -> np.ndarray | None:
+    from splatbridge.artifacts import Cameras, RenderSet
+
+    out = []
+    for a in arts:
+        cams = a if isinstance(a, Cameras) else (a.cameras if isinstance(a, RenderSet) else None)
+        if cams is not None and len(cams):
+            out.append(np.linalg.inv(cams.w2c)[:, :3, 3])
+    return np.concatenate(out) if out else None
 
 
 def _frame_of(arts) -> str:

@@ -72,13 +72,27 @@ class SceneServer:
         c = (bb[0] + bb[1]) / 2
         d = max(self.scene.diagonal, 1e-6)
         up = np.array([0, 0, 1.0]) if self.scene.frame == "z_up" else np.array([0, 1.0, 0])
-        side = np.array([1.0, -1.2, 0]) if self.scene.frame == "z_up" else np.array([1.0, 0, 1.2])
-        eye = c + d * (0.9 * side / np.linalg.norm(side) + 0.6 * up)
+        e1 = np.array([1.0, 0, 0]) if self.scene.frame == "z_up" else np.array([0, 0, 1.0])
+        e2 = np.cross(up, e1)
+        cams = self.scene.camera_centres
+        dist, direction = 1.1 * d, None
+        if cams is not None and len(cams):
+            rel = cams - c
+            r = np.linalg.norm(rel, axis=1)
+            dist = max(dist, 1.6 * float(r.max()))  # outside the ring of frustums
+            unit = rel / np.maximum(r[:, None], 1e-12)
+            # 35 degrees up, at the azimuth farthest (in angle) from every camera: no frustum blocks the view
+            cands = [np.cos(0.6) * (np.cos(a) * e1 + np.sin(a) * e2) + np.sin(0.6) * up
+                     for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)]
+            direction = max(cands, key=lambda v: float(np.min(np.arccos(np.clip(unit @ v, -1, 1)))))
+        if direction is None:
+            direction = np.cos(0.6) * (0.6 * e1 - 0.8 * e2) + np.sin(0.6) * up
+        eye = c + dist * direction
         cam = self.server.initial_camera
         cam.position = tuple(eye)
         cam.look_at = tuple(c)
         cam.near = d * 1e-3
-        cam.far = d * 100.0
+        cam.far = dist * 100.0
 
     # -- GUI
     def _add_layer_gui(self, layer: Layer, order: float) -> None:
