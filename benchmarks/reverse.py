@@ -194,6 +194,12 @@ def surface_chamfer(prim: Primitives, samples, reference_points: np.ndarray) -> 
         if p is None or not len(idx):
             continue
         t = it["type"]
+        far = np.linalg.norm(p[:3] - X[idx].mean(0)) > 1e3 * np.ptp(X[idx], 0).max() if t == "cone" else False
+        if far:  # CGAL prints near-cylindrical cones (apex ~1e14 away) with their angle rounded to 0:
+            v = X[idx] - p[:3]  # recover the angle its apex and axis imply for its own inliers
+            h = v @ p[3:6]
+            p[6] = float(np.median(np.arctan2(np.linalg.norm(v - np.outer(h, p[3:6]), axis=1), np.abs(h))))
+            prm[k] = p
         proj = shapes.project(t, p, X[idx])
         if t == "cone":  # CGAL's cone axis sign is not documented: take the nappe that fits
             q = p.copy()

@@ -31,8 +31,10 @@ _REFIT_ROUNDS = 6  # refit / re-collect rounds at most
 _SELECT_POINTS = 500  # ... and the rival-type fits of the model selection
 _SIMPLER = {"sphere": ("plane",), "cylinder": ("plane",), "cone": ("plane", "cylinder"),
             "torus": ("plane", "sphere", "cylinder")}
-_SELECT_TIGHT = 0.25  # a plane with RMS below 0.25 ε is not challenged by curved types (a short band of a
-# cylinder is a sphere within ε too, so curved shapes always meet every rival)
+_SELECT_TIGHT = 0.25  # a fit with RMS below 0.25 ε meets only these rivals (a short band of a cylinder is
+# also a sphere within ε, so a sphere always meets the cylinder; nothing more complex can fit better)
+_TIGHT_RIVALS = {"plane": (), "sphere": ("plane", "cylinder"), "cylinder": ("plane",), "cone": ("plane", "cylinder"),
+                 "torus": ("plane", "sphere", "cylinder")}
 _MAX_RADIUS = 5.0  # curved fits with a radius above 5× the cloud's extent lose to a plane fit
 _SIMPLER_KEEP = 0.98  # a rival type must explain this share of the chosen one's inliers
 _RMS_SLACK, _RMS_FLOOR = 1.25, 0.02  # ... and have RMS <= 1.25 · best RMS + 0.02 ε to win by simplicity
@@ -176,12 +178,12 @@ def _select_type(kind, p, pool, P, N, idx, eps, cos_min, rng, allowed, size=np.i
     fits = {}
     d, c = shapes.distances(kind, p[None], X, Nx)
     fits[kind] = (p, float(np.sqrt((d[0] ** 2).mean())), float(((d[0] < eps) & (c[0] > cos_min)).mean()))
-    tight_fit = kind == "plane" and fits[kind][1] <= _SELECT_TIGHT * eps
+    tight_fit = fits[kind][1] <= _SELECT_TIGHT * eps
     for t in allowed:
         if t == kind:
             continue
-        if tight_fit and t not in _SIMPLER.get(kind, ()):
-            continue  # a plane within noise: nothing simpler exists and no curved rival can do better
+        if tight_fit and t not in _TIGHT_RIVALS[kind]:
+            continue  # a fit within noise is only challenged by simpler types (and a sphere by a cylinder)
         starts = []
         if t in _SIMPLER.get(kind, ()):
             try:

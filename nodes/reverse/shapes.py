@@ -26,6 +26,7 @@ DRAW = {"plane": 3, "sphere": 3, "cylinder": 3, "cone": 3, "torus": 4}
 CONE_MIN_ANGLE = np.deg2rad(3.0)
 CONE_MAX_ANGLE = np.deg2rad(85.0)
 _TINY = 1e-12
+_FLAT_COS = np.cos(np.deg2rad(1.0))  # a torus sample whose normals all agree within this is a flat patch
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -206,7 +207,13 @@ def candidates(kind: str, P: np.ndarray, N: np.ndarray, scale: float):
         # face the tube's centre line (the inside of a pipe bend): orient the sample's normals like its first
         # (unoriented input), solve both ways and keep the better fit per candidate
         N = N * np.where((N * N[:, :1]).sum(-1, keepdims=True) < 0, -1.0, 1.0)
-        return _torus_candidates(P, N, scale)[:2]
+        # samples whose normals agree within 1° lie on a flat patch: no torus there, skip the costly search
+        curved = np.flatnonzero(((N * N[:, :1]).sum(-1) < _FLAT_COS).any(1))
+        out = np.zeros((B, 8))
+        ok = np.zeros(B, bool)
+        if len(curved):
+            out[curved], ok[curved] = _torus_candidates(P[curved], N[curved], scale)[:2]
+        return out, ok
     raise ValueError(kind)
 
 
