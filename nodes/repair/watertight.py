@@ -9,8 +9,8 @@
    ``max_drop_area_fraction`` of the area (stray triangles and slivers of a TSDF mesh); the warning says
    how many components, faces and how much area were dropped.
 3. voxel re-meshing (``voxel.py``) of the hole-closed surface: closed and two-manifold by construction,
-   about one voxel (``1/voxel_resolution`` of the bbox diagonal) from the input, decimated back to the
-   input's face count.
+   vertices projected back onto the input; voxels no finer than ``1/voxel_resolution`` of the bbox
+   diagonal nor than the input's own triangles (about as many faces come out as went in).
 
 ``tetwild`` (explicit only: minutes on large meshes) returns the boundary of fTetWild's tetrahedralisation.
 A result that fails any check is never returned: NodeError lists every attempt and what failed.
@@ -34,6 +34,9 @@ from .meshset import arrays, compact, like, require_faces, to_meshset
 from .voxel import voxel_remesh
 
 OP = "repair.watertight"
+# marching cubes of a voxel solid gives about this many triangles per voxel-face area of surface (measured
+# 2.69 on the bridge demo's TSDF mesh at 384 voxels across): the voxel path sizes its voxels with it
+MC_FACES_PER_VOXEL_AREA = 2.7
 
 
 def is_closed(F: np.ndarray) -> bool:
@@ -77,16 +80,6 @@ def bad_components(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray
     bad |= ~(vol6 > 0)
     return lab, bad
 
-
-def _decimate(V: np.ndarray, F: np.ndarray, target_faces: int) -> tuple[np.ndarray, np.ndarray]:
-    import pymeshlab
-
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=np.asarray(F, np.int32)))
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target_faces), preservetopology=True,
-                                                preserveboundary=True, qualitythr=0.3, optimalplacement=True,
-                                                planarquadric=True, autoclean=True)
-    return arrays(ms)
 
 
 TETWILD_DEBUG_FILE = "__tracked_surface.stl"
@@ -134,7 +127,7 @@ def watertight(
     method: Literal["auto", "pymeshlab", "voxel", "tetwild"] = "auto",
     max_hole_edges: Annotated[int, Field(gt=2, description="pymeshlab surgery: close holes up to this many edges")] = 100_000,
     max_drop_area_fraction: Annotated[float, Field(ge=0, lt=1, description="auto/pymeshlab: components still failing a check may be dropped while together below this share of the area (0: never)")] = 0.01,
-    voxel_resolution: Annotated[int, Field(ge=16, le=2048, description="voxel path: bbox diagonal / voxel size")] = 384,
+    voxel_resolution: Annotated[int, Field(ge=16, le=2048, description="voxel path: at most this many voxels across the bbox diagonal (fewer when the input's triangles are larger)")] = 384,
     tetwild_epsilon: Annotated[float, Field(gt=0, lt=0.1, description="fTetWild envelope, fraction of the bbox diagonal")] = 1e-3,
     tetwild_edge_length: Annotated[float, Field(gt=0, lt=1, description="fTetWild ideal edge length, fraction of the bbox diagonal")] = 0.02,
 ) -> Mesh:
@@ -180,11 +173,10 @@ def watertight(
             closed = _pymeshlab_path(mesh, max_hole_edges)
         src = closed if len(closed[1]) else (mesh.vertices, mesh.faces)
         diag = float(np.linalg.norm(np.ptp(src[0], axis=0)))
-        V, F, info = voxel_remesh(src[0], src[1], voxel=diag / voxel_resolution)
-        if len(F) > max(len(mesh.faces), 1000):
-            V, F = _decimate(V, F, max(len(mesh.faces), 1000))
-            V, F = compact(V, F)
-            F = orient_outward(V, F)
+        # no finer than the input's own triangles: marching cubes then gives about as many faces as came in
+        area = float(_areas(src[0], src[1]).sum())
+        voxel = max(diag / voxel_resolution, np.sqrt(MC_FACES_PER_VOXEL_AREA * area / max(len(mesh.faces), 1)))
+        V, F, info = voxel_remesh(src[0], src[1], voxel=voxel)
         if done(V, F, f"voxel re-meshing at {info['voxel']:.4g} {mesh.units}"):
             if info["solid_fraction"] < 1.5:
                 _warn(f"voxel re-meshing found no enclosed volume (filled/surface voxels {info['solid_fraction']:.2f}): "
