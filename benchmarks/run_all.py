@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ["engine", "cad", "sampling", "raster", "gsplat_cpu", "mesh_render", "modes", "fit", "extract", "reverse",
+BENCHES = ["engine", "cad", "sampling", "raster", "gsplat_cpu", "mesh_render", "modes", "fit", "extract", "repair", "reverse",
            "diagnostics"]
 RESULTS_ONLY = ["demo"]  # measured by hand (`make demo` twice), no script
 
