@@ -104,6 +104,7 @@ def distance_to_surface(points: np.ndarray, reference: Mesh, *, n_samples: int =
     """
     from scipy.spatial import cKDTree
 
+    n_samples = min(n_samples, max(20_000, 20 * len(reference.faces)))  # small meshes need few
     pts, fid = surface_samples(reference, n_samples, seed)
     # face centroids too, so a face that random sampling left bare is still a candidate
     pts = np.concatenate([pts, reference.vertices[reference.faces].mean(1)])
