@@ -437,8 +437,8 @@ def main(argv=None) -> int:
         lines += ["", f"Time ratio splatbridge / CGAL over all clouds: {t_ours / max(t_cgal, 1e-9):.2f}×."]
     half = HELDOUT_PARTS // 2
     halves = {"tune": list(range(half)), "held-out": list(range(half, HELDOUT_PARTS))}
-    if args.tiny:
-        halves = {"tune": [1], "held-out": [half + 1]}
+    if args.tiny:  # CI smoke test: one tuning part (the held-out half is only for the full run)
+        halves = {"tune": [1], "held-out": []}
     elif args.parts:
         want = {int(x) for x in args.parts.split(",")}
         halves = {k: [i for i in v if i in want] for k, v in halves.items()}
