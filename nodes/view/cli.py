@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of `splatbridge view` (the CLI hands over the arguments after `view`)."""
     args = _parser().parse_args(argv)
     t0 = time.perf_counter()
-    from .scene import open_path
+    from .sources import open_path
     from .server import READY_LINE, SceneServer
 
     scene = open_path(args.path, args.cache_dir)
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {L.name}: {n}", file=sys.stderr)
     url = f"http://{'localhost' if args.host in ('127.0.0.1', '0.0.0.0') else args.host}:{srv.port}"
     print(f"{READY_LINE} {url}  ({len(scene.layers)} layers, shown: {', '.join(shown) or 'none'}; "
-          f"loaded in {t_load:.2f} s, ready in {t_ready:.2f} s)", flush=True)
+          f"loaded in {t_load:.2f} s, ready in {t_ready:.2f} s; process CPU {time.process_time():.2f} s)", flush=True)
     try:
         if args.exit_after is not None:
             time.sleep(args.exit_after)

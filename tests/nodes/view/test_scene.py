@@ -6,7 +6,7 @@ from tiny_run import OFFSET_MM, write_run
 
 from splatbridge import InputError
 from splatbridge.nodes.report import colouring
-from splatbridge.nodes.view.scene import open_path
+from splatbridge.nodes.view.sources import open_path
 
 
 @pytest.fixture(scope="module")
