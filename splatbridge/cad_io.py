@@ -26,6 +26,7 @@ _STYLE_TYPES = frozenset({
     "PRESENTATION_LAYER_ASSIGNMENT", "INVISIBILITY",
 })
 _TOKEN = re.compile(r"'(?:[^']|'')*'|#(\d+)")  # a quoted string (skipped) or a reference
+_SPACE = re.compile(r"('(?:[^']|'')*')|\s+")  # a quoted string (kept) or whitespace (dropped)
 _ENTITY_START = re.compile(r"(?m)^(?=#\d+\s*=)")
 _STATICS_SET = False
 
@@ -76,6 +77,9 @@ def _canonical_styles(text: str) -> str:
     unstable = {n for n in ents if kind[n] in _STYLE_TYPES}
     if not unstable:
         return text
+    # OCCT wraps long lines at a column that depends on the numbers' widths: style bodies go on one line
+    for n in unstable:
+        ents[n] = f"#{n} = " + _SPACE.sub(lambda m: m.group(1) or "", ents[n].split("=", 1)[1]) + "\n"
     refs = {n: _refs(ents[n].split("=", 1)[1]) for n in unstable}
     memo: dict[int, str] = {}
 
@@ -115,7 +119,7 @@ def _canonical_styles(text: str) -> str:
     for n, body in ents.items():
         nn = new.get(n, n)
         head, eq, rest = body.partition("=")
-        out[nn] = f"#{nn} ={renumber(rest)}" if n in new else (head + eq + renumber(rest))
+        out[nn] = f"#{nn} = {renumber(rest).lstrip()}" if n in new else (head + eq + renumber(rest))
     body = "".join(out[n] if out[n].endswith("\n") else out[n] + "\n" for n in sorted(out))
     return text[:start + len("\nDATA;")] + lead + body[:-1] + text[end:]
 

@@ -10,9 +10,9 @@ GEOMETRY = ("#1 = MANIFOLD_SOLID_BREP('',#2);\n#2 = CLOSED_SHELL('',());\n#3 = M
 TAIL = "ENDSEC;\nEND-ISO-10303-21;\n"
 
 
-def _style_block(first: int, item: int, rgb: str) -> str:
+def _style_block(first: int, item: int, rgb: str, wrap: str = "\n    ") -> str:
     n = first
-    return (f"#{n} = MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',(\n    #{n + 1}),#5);\n"
+    return (f"#{n} = MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',({wrap}#{n + 1}),#5);\n"
             f"#{n + 1} = STYLED_ITEM('color',(#{n + 2}),#{item});\n"
             f"#{n + 2} = PRESENTATION_STYLE_ASSIGNMENT((#{n + 3}));\n"
             f"#{n + 3} = SURFACE_STYLE_USAGE(.BOTH.,#{n + 4});\n"
@@ -35,7 +35,8 @@ def _colour_of_item(text: str) -> dict[int, str]:
 
 def test_two_write_orders_give_one_file_with_the_same_colours():
     a = HEAD + GEOMETRY + _style_block(6, 1, "1.,0.,0.") + _style_block(12, 3, "0.,0.,1.") + TAIL
-    b = HEAD + GEOMETRY + _style_block(6, 3, "0.,0.,1.") + _style_block(12, 1, "1.,0.,0.") + TAIL
+    # OCCT wraps lines where the numbers' widths put the 80th column: the same entity, wrapped elsewhere
+    b = HEAD + GEOMETRY + _style_block(6, 3, "0.,0.,1.", wrap="") + _style_block(12, 1, "1.,0.,0.") + TAIL
     assert a != b
     ca, cb = _canonical_styles(a), _canonical_styles(b)
     assert ca == cb
