@@ -240,6 +240,33 @@ def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, ker
                                            adjoint=True, device=_DEVICE), ranges)
 
 
+def _project_backward(inputs, grads, proj, cam, adj) -> None:
+    """Gradients of ``kernels.project`` (3DGS) into ``grads`` (means, log_scales, quats, logits, sh, oscale):
+    the hand-written ``project_backward`` for the geometry and opacity, Warp's adjoint of ``sh_colors`` for
+    the colour; both over halves of the Gaussians like the forward."""
+    means, log_scales, quats, logits, sh, oscale = inputs
+    n = means.shape[0]
+    rot, trans, centre, fx, fy, _cx, _cy, width, height, degree, _near = cam
+    v_means_sh = _zeros(n, 3)
+    geo_in = [_wp(means, wp.vec3), _wp(log_scales, wp.vec3), _wp(quats, wp.vec4), _wp(logits), _wp(oscale),
+              proj.view(proj.radii), rot, trans, fx, fy, width, height]
+    geo_adj = [_wp(adj["mean2d"], wp.vec2), _wp(adj["conic"], wp.vec3), _wp(adj["depth"]), _wp(adj["opacity"])]
+    geo_out = [_wp(grads[0], wp.vec3), _wp(grads[1], wp.vec3), _wp(grads[2], wp.vec4), _wp(grads[3]), _wp(grads[5])]
+    sh_in = [_wp(means, wp.vec3), _wp(sh, wp.vec3), centre, degree]
+    sh_adj = [_wp(v_means_sh, wp.vec3), _wp(grads[4], wp.vec3), wp.vec3(0.0, 0.0, 0.0), 0]
+    colors_out, v_colors = [proj.view(proj.colors)], [_wp(adj["colors"], wp.vec3)]
+
+    def run(a, b):
+        wp.launch(K.project_backward, b - a, geo_in + [a] + geo_adj, geo_out, device=_DEVICE)
+        wp.launch(K.sh_colors, b - a, sh_in + [a], colors_out, adj_inputs=sh_adj + [0], adj_outputs=v_colors,
+                  adjoint=True, device=_DEVICE)
+
+    n_par = _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1
+    bounds = [round(n * j / n_par) for j in range(n_par + 1)]
+    _run_ranges(run, [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
+    grads[0] += v_means_sh
+
+
 def _bin(proj: _Projected, width: int, height: int):
     """Depth order, tile lists and per-tile ranges. Returns (gauss_ids, starts, ends, n_pairs)."""
     n = len(proj.depth)
@@ -418,8 +445,11 @@ class _RasterizeFn(torch.autograd.Function):
             else:
                 adj_t = [adj["mean2d"], adj["conic"], adj["depth"], adj["opacity"], adj["colors"], z(n, 3, dtype=f),
                          z(n, dtype=torch.int32), z(n, dtype=f)]
-            _launch_project(_project_inputs(*inputs), ctx.cam, outputs, _project_inputs(*grads), _warp_views(adj_t),
-                            kernel=SK.surfel_project if surfel else K.project)
+            if surfel:
+                _launch_project(_project_inputs(*inputs), ctx.cam, outputs, _project_inputs(*grads),
+                                _warp_views(adj_t), kernel=SK.surfel_project)
+            else:
+                _project_backward(inputs, grads, proj, ctx.cam, adj)
         grads = [g.to(t.dtype) for g, t in zip(grads, (means, log_scales, quats, logits, sh, oscale))]
         return (*grads, None, None, None, None, None, None, None, None)
 

@@ -168,6 +168,122 @@ def project(
     normals[i] = n
 
 
+@wp.kernel
+def sh_colors(means: wp.array(dtype=wp.vec3), sh: wp.array2d(dtype=wp.vec3), cam_centre: wp.vec3, degree: int,
+              i_begin: int, colors: wp.array(dtype=wp.vec3)):
+    """``project``'s colour alone (max(0, SH(view dir) + 0.5)): its Warp-generated adjoint gives the SH and
+    view-direction gradients in ``project_backward``'s companion launch (straight-line code, no loop)."""
+    i = i_begin + wp.tid()
+    m = means[i]
+    col = _eval_sh(sh, i, degree, wp.normalize(m - cam_centre)) + wp.vec3(0.5, 0.5, 0.5)
+    colors[i] = wp.vec3(wp.max(col[0], 0.0), wp.max(col[1], 0.0), wp.max(col[2], 0.0))
+
+
+@wp.func
+def _quat_to_mat_backward(qn: wp.vec4, v_r: wp.mat33) -> wp.vec4:
+    """∂L/∂qn of R(qn) (unit wxyz) given ∂L/∂R."""
+    w = qn[0]
+    x = qn[1]
+    y = qn[2]
+    z = qn[3]
+    vw = 2.0 * (-z * v_r[0, 1] + y * v_r[0, 2] + z * v_r[1, 0] - x * v_r[1, 2] - y * v_r[2, 0] + x * v_r[2, 1])
+    vx = 2.0 * (y * v_r[0, 1] + z * v_r[0, 2] + y * v_r[1, 0] - 2.0 * x * v_r[1, 1] - w * v_r[1, 2] + z * v_r[2, 0]
+                + w * v_r[2, 1] - 2.0 * x * v_r[2, 2])
+    vy = 2.0 * (-2.0 * y * v_r[0, 0] + x * v_r[0, 1] + w * v_r[0, 2] + x * v_r[1, 0] + z * v_r[1, 2] - w * v_r[2, 0]
+                + z * v_r[2, 1] - 2.0 * y * v_r[2, 2])
+    vz = 2.0 * (-2.0 * z * v_r[0, 0] - w * v_r[0, 1] + x * v_r[0, 2] + w * v_r[1, 0] - 2.0 * z * v_r[1, 1]
+                + y * v_r[1, 2] + x * v_r[2, 0] + y * v_r[2, 1])
+    return wp.vec4(vw, vx, vy, vz)
+
+
+@wp.kernel
+def project_backward(
+    means: wp.array(dtype=wp.vec3), log_scales: wp.array(dtype=wp.vec3), quats: wp.array(dtype=wp.vec4),
+    logits: wp.array(dtype=float), oscale: wp.array(dtype=float), radii: wp.array(dtype=int),
+    rot: wp.mat33, trans: wp.vec3, fx: float, fy: float, width: int, height: int, i_begin: int,
+    v_mean2d: wp.array(dtype=wp.vec2), v_conic: wp.array(dtype=wp.vec3), v_depth: wp.array(dtype=float),
+    v_opacity: wp.array(dtype=float),
+    v_means: wp.array(dtype=wp.vec3), v_log_scales: wp.array(dtype=wp.vec3), v_quats: wp.array(dtype=wp.vec4),
+    v_logits: wp.array(dtype=float), v_oscale: wp.array(dtype=float),
+):
+    """Hand-written adjoint of ``project``'s screen mean, conic, depth and opacity (EWA, frustum clamp,
+    conic inverse, quaternion normalisation, sigmoid); ~3× cheaper than Warp's generated adjoint, which
+    replays the whole kernel. The colour's adjoint comes from ``sh_colors``. Culled Gaussians get zeros."""
+    i = i_begin + wp.tid()
+    if radii[i] == 0:
+        return
+    m = means[i]
+    t = rot * m + trans
+    z = t[2]
+    iz = 1.0 / z
+    qraw = quats[i]
+    qlen = wp.length(qraw)
+    qn = qraw / qlen
+    R = _quat_to_mat(qraw)
+    ls = log_scales[i]
+    s = wp.vec3(wp.exp(ls[0]), wp.exp(ls[1]), wp.exp(ls[2]))
+    S = wp.mat33(s[0], 0.0, 0.0, 0.0, s[1], 0.0, 0.0, 0.0, s[2])
+    M = R * S
+    C = rot * (M * wp.transpose(M)) * wp.transpose(rot)
+    limx = FRUSTUM_CLAMP * 0.5 * float(width) / fx
+    limy = FRUSTUM_CLAMP * 0.5 * float(height) / fy
+    rx = t[0] * iz
+    ry = t[1] * iz
+    tx = z * wp.clamp(rx, -limx, limx)
+    ty = z * wp.clamp(ry, -limy, limy)
+    j0 = wp.vec3(fx * iz, 0.0, -fx * tx * iz * iz)
+    j1 = wp.vec3(0.0, fy * iz, -fy * ty * iz * iz)
+    Cj0 = C * j0
+    Cj1 = C * j1
+    a = wp.dot(j0, Cj0) + LOWPASS
+    b = wp.dot(j0, Cj1)
+    c = wp.dot(j1, Cj1) + LOWPASS
+    inv_det = 1.0 / (a * c - b * b)
+
+    g = v_conic[i]
+    v_det = -(g[0] * c - g[1] * b + g[2] * a) * inv_det * inv_det
+    v_a = g[2] * inv_det + v_det * c
+    v_c = g[0] * inv_det + v_det * a
+    v_b = -g[1] * inv_det - 2.0 * b * v_det
+    v_C = v_a * wp.outer(j0, j0) + v_b * wp.outer(j0, j1) + v_c * wp.outer(j1, j1)
+    v_j0 = 2.0 * v_a * Cj0 + v_b * Cj1
+    v_j1 = 2.0 * v_c * Cj1 + v_b * Cj0
+
+    vm2 = v_mean2d[i]
+    v_t0 = vm2[0] * fx * iz
+    v_t1 = vm2[1] * fy * iz
+    v_iz = vm2[0] * fx * t[0] + vm2[1] * fy * t[1]
+    v_iz += v_j0[0] * fx - 2.0 * v_j0[2] * fx * tx * iz + v_j1[1] * fy - 2.0 * v_j1[2] * fy * ty * iz
+    v_tx = -v_j0[2] * fx * iz * iz
+    v_ty = -v_j1[2] * fy * iz * iz
+    v_z = v_depth[i]
+    if rx > -limx and rx < limx:
+        v_t0 += v_tx
+    else:
+        v_z += v_tx * wp.clamp(rx, -limx, limx)
+    if ry > -limy and ry < limy:
+        v_t1 += v_ty
+    else:
+        v_z += v_ty * wp.clamp(ry, -limy, limy)
+    v_z -= v_iz * iz * iz
+    v_means[i] = v_means[i] + wp.transpose(rot) * wp.vec3(v_t0, v_t1, v_z)
+
+    v_sig = wp.transpose(rot) * v_C * rot
+    v_M = (v_sig + wp.transpose(v_sig)) * M
+    v_R = v_M * S
+    v_s = wp.vec3(v_M[0, 0] * R[0, 0] + v_M[1, 0] * R[1, 0] + v_M[2, 0] * R[2, 0],
+                  v_M[0, 1] * R[0, 1] + v_M[1, 1] * R[1, 1] + v_M[2, 1] * R[2, 1],
+                  v_M[0, 2] * R[0, 2] + v_M[1, 2] * R[1, 2] + v_M[2, 2] * R[2, 2])
+    v_log_scales[i] = v_log_scales[i] + wp.cw_mul(v_s, s)
+    v_qn = _quat_to_mat_backward(qn, v_R)
+    v_quats[i] = v_quats[i] + (v_qn - qn * wp.dot(qn, v_qn)) / qlen
+
+    sig = 1.0 / (1.0 + wp.exp(-logits[i]))
+    vo = v_opacity[i]
+    v_logits[i] = v_logits[i] + vo * oscale[i] * sig * (1.0 - sig)
+    v_oscale[i] = v_oscale[i] + vo * sig
+
+
 # --------------------------------------------------------------------------------------------------
 # binning
 
