@@ -24,7 +24,7 @@ import trimesh
 ROOT = Path(__file__).resolve().parents[1]
 
 from splatbridge.nodes.cad import build_template, properties, tessellate  # noqa: E402
-from splatbridge.nodes.cad.mesh_io import export_glb  # noqa: E402
+from splatbridge.nodes.mesh.io import export_glb  # noqa: E402
 from splatbridge.nodes.cad.step import load_step, save_step  # noqa: E402
 from splatbridge.nodes.cad.templates import TEMPLATES  # noqa: E402
 

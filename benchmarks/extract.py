@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     from splatbridge.nodes.cad import build_template
     from splatbridge.nodes.cad.tessellate import tessellate
     from splatbridge.nodes.evaluate.mesh_metrics import compare
-    from splatbridge.nodes.render.cameras import orbit_cameras
+    from splatbridge.nodes.cameras.orbit import orbit_cameras
     from splatbridge.nodes.render.mesh_render import render_mesh
 
     ref = tessellate(build_template("flanged_shaft"), tolerance=0.01)

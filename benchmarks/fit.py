@@ -40,7 +40,7 @@ from splatbridge.nodes.fit.density import DensityConfig  # noqa: E402
 from splatbridge.nodes.fit.losses import photometric_loss  # noqa: E402
 from splatbridge.nodes.gaussians.initialize import from_samples  # noqa: E402
 from splatbridge.nodes.render.autograd import rasterize  # noqa: E402
-from splatbridge.nodes.render.cameras import orbit  # noqa: E402
+from splatbridge.nodes.cameras.orbit import orbit  # noqa: E402
 from splatbridge.nodes.render.mesh_render import render_mesh  # noqa: E402
 from splatbridge.nodes.render.nodes import render_gaussians  # noqa: E402
 from splatbridge.nodes.render.reference import rasterize_tiled_torch  # noqa: E402

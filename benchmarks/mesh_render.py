@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 
 from splatbridge.artifacts import Mesh
-from splatbridge.nodes.render.cameras import bounding_ball, orbit_cameras
+from splatbridge.nodes.cameras.orbit import bounding_ball, orbit_cameras
 from splatbridge.nodes.render.mesh_render import MeshRaycaster, default_threads, mesh_albedo
 
 

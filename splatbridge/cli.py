@@ -151,11 +151,30 @@ def _cmd_nodes(verbose: bool) -> None:
         con.print(f"[yellow]{len(reg.errors)} plugin(s) failed to load; `splatbridge nodes --verbose` shows why[/]")
 
 
+def _source_location(fn) -> str:
+    """'path/to/file.py:line' of an op's function, relative to the working directory when inside it."""
+    import inspect
+    from pathlib import Path
+
+    fn = inspect.unwrap(fn)
+    try:
+        path = Path(inspect.getsourcefile(fn) or "?").resolve()
+        line = inspect.getsourcelines(fn)[1]
+    except (OSError, TypeError):
+        return "unknown (no source file)"
+    try:
+        path = path.relative_to(Path.cwd().resolve())
+    except ValueError:
+        pass
+    return f"{path}:{line}"
+
+
 def _cmd_describe(op: str) -> None:
     from .registry import get_registry
 
     s = get_registry().get(op)
     print(f"{s.op}  (version {s.version}, from {s.distribution}: {s.module}.{s.fn.__name__})")
+    print(f"  source: {_source_location(s.fn)}")
     if s.description:
         print(f"  {s.description}")
     print("inputs:")

@@ -1,4 +1,4 @@
 """Extraction: Gaussians -> triangle mesh (TSDF fusion, screened Poisson, surfels, opacity level set,
 ball pivoting)."""
 
-from . import levelset, pivoting, poisson, tsdf  # noqa: F401  (importing registers the ops)
+from . import levelset, pivoting, poisson, surfels, tsdf  # noqa: F401  (importing registers the ops)

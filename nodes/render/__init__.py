@@ -1,3 +1,3 @@
-"""Rendering: cameras, the Warp splat rasteriser (render.gaussians) and the ground-truth mesh renderer."""
+"""Rendering: the Warp splat rasteriser (render.gaussians) and the ground-truth mesh renderer."""
 
-from . import cameras, images, mesh_render, nodes, parts  # noqa: F401  (importing registers the ops)
+from . import images, mesh_render, nodes, parts  # noqa: F401  (importing registers the ops)

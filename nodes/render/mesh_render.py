@@ -367,7 +367,7 @@ def _split(C: int, H: int, n_tasks: int) -> list[tuple[int, int, int, int]]:
 
 def default_light_dir(frame: str) -> np.ndarray:
     """A light from above and in front (azimuth 0 side) in the mesh frame: up + 0.5 e1 + 0.3 e2."""
-    from .cameras import FRAME_AXES
+    from ..cameras.orbit import FRAME_AXES
 
     e1, e2, up = FRAME_AXES[frame]
     d = up + 0.5 * e1 + 0.3 * e2

@@ -19,7 +19,7 @@ FOV_DEG = 40.0
 def picture_cameras(mesh: Mesh, size: int = PICTURE_PX) -> Cameras:
     """Two cameras looking at ``mesh``'s bbox centre from the front-left and the back-right, 30 degrees up, each
     as close as lets every vertex (a subsample) fall inside 95 % of the field of view."""
-    from splatbridge.nodes.render.cameras import FRAME_AXES, look_at
+    from splatbridge.nodes.cameras.orbit import FRAME_AXES, look_at
 
     V = mesh.vertices[:: max(1, len(mesh.vertices) // 4000)]
     lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)

@@ -9,10 +9,10 @@ import textwrap
 def test_rasteriser_then_pymeshlab_in_a_worker_thread_exits_cleanly():
     code = textwrap.dedent("""
         import threading
-        from splatbridge.nodes.shapes.primitives import primitive
+        from splatbridge.nodes.mesh.primitives import primitive
         from splatbridge.nodes.sample.basic import area_weighted
         from splatbridge.nodes.gaussians.initialize import from_samples
-        from splatbridge.nodes.render.cameras import orbit
+        from splatbridge.nodes.cameras.orbit import orbit
         from splatbridge.nodes.render.nodes import render_gaussians
         from splatbridge.nodes.evaluate.mesh_metrics import topology
 

@@ -17,7 +17,7 @@ def test_builtins_register_through_entry_points():
     reg = discover()
     assert "mesh.primitive" in reg.ops
     assert reg.ops["mesh.primitive"].distribution == "splatbridge"
-    assert any(p.name == "shapes" and p.distribution == "splatbridge" for p in reg.plugins)
+    assert any(p.name == "mesh" and p.distribution == "splatbridge" for p in reg.plugins)
 
 
 def test_broken_plugin_is_isolated_and_reported(tmp_path, monkeypatch):

@@ -53,7 +53,7 @@ def _save_step(path):
 
 
 def _export_glb(path):
-    from splatbridge.nodes.cad.mesh_io import export_glb
+    from splatbridge.nodes.mesh.io import export_glb
 
     export_glb(_mesh(), path=str(path))
 
@@ -65,7 +65,7 @@ def _save_ply(path):
 
 
 def _save_cameras(path):
-    from splatbridge.nodes.render.cameras import save
+    from splatbridge.nodes.cameras.io import save
 
     save(_cameras(), path=str(path))
 

@@ -10,10 +10,10 @@ import trimesh
 from _corrupt import PNG, expect_error, variants
 from splatbridge.artifacts import Cameras, Gaussians, Mesh, read_gaussians_ply
 from splatbridge.errors import InputError
-from splatbridge.nodes.cad.mesh_io import load as mesh_load
+from splatbridge.nodes.mesh.io import load as mesh_load
 from splatbridge.nodes.cad.step import load_step
 from splatbridge.nodes.gaussians.ply import load_ply, save_ply_fn
-from splatbridge.nodes.render.cameras import load as cameras_load
+from splatbridge.nodes.cameras.io import load as cameras_load
 
 ALL = ("empty", "trunc_head", "trunc_half", "trunc_tail", "flip", "random", "png")
 

@@ -9,7 +9,7 @@ from plyfile import PlyData, PlyElement
 from _corrupt import expect_error
 from splatbridge.artifacts import Gaussians, Mesh
 from splatbridge.errors import InputError, NodeError
-from splatbridge.nodes.cad.mesh_io import load as mesh_load
+from splatbridge.nodes.mesh.io import load as mesh_load
 from splatbridge.nodes.gaussians.ply import load_ply
 
 
@@ -149,7 +149,7 @@ def _faceless_mesh():
 
 
 def _cams():
-    from splatbridge.nodes.render.cameras import orbit
+    from splatbridge.nodes.cameras.orbit import orbit
 
     return orbit(Mesh(*_tetra()), n_views=2, width=16, height=16)
 

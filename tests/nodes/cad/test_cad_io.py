@@ -13,7 +13,7 @@ from splatbridge.artifacts import BRep, CadModel
 from splatbridge.artifacts.cad import read_step_assembly
 from splatbridge.cad_io import read_step_shape, write_step_shape
 from splatbridge.nodes.cad import build_template, tessellate
-from splatbridge.nodes.cad.mesh_io import export_glb, load, mesh_defects
+from splatbridge.nodes.mesh.io import export_glb, load, mesh_defects
 from splatbridge.nodes.cad.step import load_step, save_step
 
 

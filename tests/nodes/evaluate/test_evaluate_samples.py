@@ -6,7 +6,7 @@ from scipy.spatial import cKDTree
 
 from splatbridge.artifacts import SurfaceSamples
 from splatbridge.nodes.evaluate.sample_metrics import samples as evaluate_samples
-from splatbridge.nodes.shapes.primitives import primitive
+from splatbridge.nodes.mesh.primitives import primitive
 
 
 def test_sample_metrics_on_a_sphere():

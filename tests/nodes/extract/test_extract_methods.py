@@ -10,7 +10,8 @@ from splatbridge.artifacts import Gaussians
 from splatbridge.nodes.evaluate.mesh_metrics import evaluate_mesh
 from splatbridge.nodes.extract.levelset import opacity_levelset
 from splatbridge.nodes.extract.pivoting import ball_pivoting
-from splatbridge.nodes.extract.poisson import poisson, surfels
+from splatbridge.nodes.extract.poisson import poisson
+from splatbridge.nodes.extract.surfels import surfels
 from splatbridge.nodes.extract.tsdf import tsdf
 
 

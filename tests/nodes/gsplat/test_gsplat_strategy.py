@@ -21,7 +21,7 @@ import gsplat.strategy as strategy_mod
 
 from splatbridge.artifacts import Mesh
 from splatbridge.gsplat import rasterization
-from splatbridge.nodes.render.cameras import orbit_cameras
+from splatbridge.nodes.cameras.orbit import orbit_cameras
 from splatbridge.nodes.render.mesh_render import render_mesh
 
 

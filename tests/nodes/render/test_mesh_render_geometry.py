@@ -6,7 +6,7 @@ import trimesh
 
 from splatbridge import InputError
 from splatbridge.artifacts import Cameras, Mesh, RenderSet
-from splatbridge.nodes.render.cameras import look_at, orbit_cameras
+from splatbridge.nodes.cameras.orbit import look_at, orbit_cameras
 from splatbridge.nodes.render.mesh_render import MeshRaycaster, render_mesh
 
 DEPTH_RTOL = 1e-4      # the bound vs analytic depth; float32 ray casting itself is ~1e-6

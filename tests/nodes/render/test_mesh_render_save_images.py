@@ -11,7 +11,7 @@ from plyfile import PlyData
 from splatbridge import InputError
 from splatbridge.artifacts import Metrics, Mesh, RenderSet
 from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json
-from splatbridge.nodes.render.cameras import orbit_cameras
+from splatbridge.nodes.cameras.orbit import orbit_cameras
 from splatbridge.nodes.render.images import save_images, straight_rgba
 from splatbridge.nodes.render.mesh_render import render_mesh
 

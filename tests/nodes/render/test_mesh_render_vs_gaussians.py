@@ -5,7 +5,7 @@ import trimesh
 from scipy.ndimage import binary_erosion
 
 from splatbridge.artifacts import Gaussians, Mesh
-from splatbridge.nodes.render.cameras import orbit_cameras
+from splatbridge.nodes.cameras.orbit import orbit_cameras
 from splatbridge.nodes.render.mesh_render import render_mesh
 from splatbridge.nodes.render.nodes import render_gaussians
 

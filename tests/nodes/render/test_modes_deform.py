@@ -12,7 +12,7 @@ from splatbridge.nodes.evaluate.image_metrics import images
 from splatbridge.nodes.fit.nodes import fit_to_renders
 from splatbridge.nodes.gaussians.binding import bind_to_mesh, follow_mesh
 from splatbridge.nodes.gaussians.initialize import from_samples
-from splatbridge.nodes.render.cameras import orbit
+from splatbridge.nodes.cameras.orbit import orbit
 from splatbridge.nodes.render.mesh_render import render_mesh
 from splatbridge.nodes.render.nodes import render_gaussians
 from splatbridge.nodes.sample.poisson import poisson_disk

@@ -1,4 +1,4 @@
-"""Cameras: orbit rigs around a target (look-at, Fibonacci sphere or rings) and camera file I/O nodes.
+"""Cameras: orbit rigs around a target (look-at, Fibonacci sphere or rings); cameras.orbit.
 
 Conventions (docs/conventions.md): ``Cameras.w2c`` is (C, 4, 4) world->camera with OpenCV axes (x right,
 y down, z forward); fx, fy, cx, cy in pixels with pixel centres at +0.5, so cx = W/2 is the image centre.
@@ -8,17 +8,13 @@ Elevation is the angle above the horizontal plane of the mesh frame (``z_up``: x
 from __future__ import annotations
 
 import math
-import os
-import shutil
-from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
 
-from splatbridge import InputError, InputPath, NodeError, atomic, node
-from splatbridge.artifacts import Cameras, Mesh, Metrics
-from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
+from splatbridge import InputError, node
+from splatbridge.artifacts import Cameras, Mesh
 
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))  # azimuth step of the Fibonacci sphere (rad)
 DEGENERATE_UP = 1e-9  # |forward x up| below this: view direction parallel to up, use the frame's e1 instead
@@ -169,94 +165,3 @@ def orbit(
                          width=width, height=height, distance_factor=distance_factor,
                          min_elevation_deg=min_elevation_deg, max_elevation_deg=max_elevation_deg, n_rings=n_rings,
                          azimuth_offset_deg=azimuth_offset_deg, frame=target.frame)
-
-
-def find_camera_file(path: Path) -> tuple[str, Path]:
-    """('transforms_json', file) or ('colmap', folder) for a file, a dataset root or a COLMAP folder."""
-    path = Path(path)
-    if path.is_file():
-        if path.suffix == ".json":
-            return "transforms_json", path
-        if path.name in ("cameras.txt", "images.txt"):
-            return "colmap", path.parent
-    if path.is_dir():
-        for name in ("transforms.json", "transforms_train.json"):
-            if (path / name).is_file():
-                return "transforms_json", path / name
-        for sub in (path, path / "sparse" / "0", path / "sparse"):
-            if (sub / "cameras.txt").is_file():
-                return "colmap", sub
-            if (sub / "cameras.bin").is_file():
-                raise InputError(f"{sub}: binary COLMAP model (cameras.bin) is not supported; convert it with "
-                                 f"'colmap model_converter --input_path {sub} --output_path {sub} --output_type TXT'")
-    if not path.exists():
-        raise InputError(f"{path}: no such file or folder")
-    raise InputError(f"{path}: found no transforms.json, transforms_train.json or COLMAP cameras.txt "
-                     f"(looked in ., sparse/0, sparse)")
-
-
-@node("cameras.load", version="1")
-def load(
-    *,
-    path: Annotated[InputPath, Field(min_length=1, description="transforms.json, a dataset folder or a COLMAP text folder")],
-    format: Literal["auto", "transforms_json", "colmap"] = "auto",
-    frame: Annotated[Literal["z_up", "y_up"] | None, Field(description="world up axis; default: the file's "
-                                                            "'frame' key, else z_up")] = None,
-) -> Cameras:
-    """Read cameras from a NeRF-synthetic/nerfstudio transforms.json or a COLMAP text model (PINHOLE)."""
-    p = Path(path).expanduser()
-    if format == "auto":
-        format, p = find_camera_file(p)
-    if format == "transforms_json":
-        return read_transforms_json(p, frame=frame)
-    if p.is_file():
-        p = p.parent
-    for sub in (p / "sparse" / "0", p / "sparse"):
-        if not (p / "cameras.txt").exists() and (sub / "cameras.txt").exists():
-            p = sub
-    return read_colmap_text(p, frame=frame or "z_up")
-
-
-@node("cameras.save", version="1", always_run=True)
-def save(
-    cameras: Cameras,
-    *,
-    path: Annotated[str, Field(min_length=1, description="output folder (created)")],
-    format: Literal["both", "transforms_json", "colmap"] = "both",
-) -> Metrics:
-    """Write ``path/transforms.json`` and/or ``path/sparse/0/{cameras,images,points3D}.txt``.
-
-    Returns a small receipt (camera count, size, written files) rather than the cameras: an export is a
-    leaf of the graph, and the receipt is what a run record should show.
-    """
-    out = Path(path).expanduser()
-    if out.exists() and not out.is_dir():
-        raise InputError(f"cameras.save: path {out} exists and is not a folder")
-    created = not out.exists()
-    tmp = None
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        # write everything into a temp folder inside out, then move each file into place: a failure while
-        # writing (full disk) leaves out as it was
-        tmp = atomic.temp_dir(out, ".cameras.save.tmp-")
-        files = []
-        if format in ("both", "transforms_json"):
-            write_transforms_json(cameras, tmp / "transforms.json")
-            files.append("transforms.json")
-        if format in ("both", "colmap"):
-            files += ["sparse/0/" + f for f in write_colmap_text(cameras, tmp / "sparse" / "0")]
-        for f in files:
-            (out / f).parent.mkdir(parents=True, exist_ok=True)
-            os.replace(tmp / f, out / f)
-    except OSError as exc:  # parent is a file, read-only folder, full disk
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-            tmp = None
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()
-        raise NodeError(f"cameras.save: cannot write to '{out}' ({exc.strerror or exc})", op="cameras.save") from exc
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return Metrics({"n_cameras": len(cameras), "width": cameras.width, "height": cameras.height},
-                   provenance={"path": str(out.resolve()), "files": files})

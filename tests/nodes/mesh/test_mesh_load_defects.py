@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from splatbridge import InputError
-from splatbridge.nodes.cad.mesh_io import MeshReadWarning, load, mesh_defects
+from splatbridge.nodes.mesh.io import MeshReadWarning, load, mesh_defects
 
 TETRA_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
 

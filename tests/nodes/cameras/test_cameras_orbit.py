@@ -8,7 +8,7 @@ import trimesh
 
 from splatbridge import InputError
 from splatbridge.artifacts import Mesh
-from splatbridge.nodes.render.cameras import look_at, orbit, orbit_cameras
+from splatbridge.nodes.cameras.orbit import look_at, orbit, orbit_cameras
 
 
 def _project(cams, pts):

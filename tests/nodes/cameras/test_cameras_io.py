@@ -12,7 +12,7 @@ from splatbridge import InputError
 from splatbridge.artifacts import Cameras
 from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
 from splatbridge.artifacts.frames import rotmat_to_quat_wxyz
-from splatbridge.nodes.render.cameras import load, save
+from splatbridge.nodes.cameras.io import load, save
 
 # a round trip inverts one rigid transform (or converts R -> q -> R) in float64: a few ulp of the largest
 # entry; 1e-12 of the scene scale is far above that and far below anything a camera could notice
