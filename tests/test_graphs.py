@@ -29,6 +29,10 @@ TINY = {
     "sweeps/ransac_epsilon": {"params": {"n": 4000}},
     "sweeps/extractor_x_views": {"params": {"n": 3000, "views": 4, "size": 48}},
     "sweeps/tsdf_voxel": {"params": {"n": 3000, "views": 4, "size": 48}},
+    "sweeps/extract_table": {"params": {"n": 2000, "views": 4, "size": 48, "iterations": 10, "metric_samples": 5000},
+                             "nodes": {"dmtet": {"params": {"resolution": 24, "iterations": 5}},
+                                       "levelset": {"params": {"resolution": 48}},
+                                       "poisson": {"params": {"depth": 6}}, "surfels": {"params": {"depth": 6}}}},
 }
 GRAPHS = shipped_graphs()
 

@@ -15,6 +15,10 @@ from .components import keep_largest
 from .views import check_gaussians, mesh_from, render_maps, scene_box
 
 DEFAULT_VOXEL_FRACTION = 0.004  # 2DGS: voxel 0.004 of a unit-scaled scene; here of the scene-box diagonal
+# Depth maps at 2x the cameras' resolution, ray-disk (surfel) depth: on the tuning parts of
+# benchmarks/extract_defaults.py (issue 18) this took the point-to-surface Chamfer from 0.29-0.34 % of the
+# diagonal (3dgs, 1x) to 0.09-0.14 % (3dgs at 2x: 0.16-0.18 %; surfel at 1x: 0.31-0.40 %, coverage gaps).
+DEFAULT_RENDER_SCALE = 2.0
 
 
 def voxel_size_for(lo: np.ndarray, hi: np.ndarray, voxel_size: float | None, resolution: int | None, op: str) -> float:
@@ -41,7 +45,7 @@ def fuse_to_mesh(depth, alpha, w2c, intrinsics, lo, hi, *, voxel: float, sdf_tru
     return V, F, vol
 
 
-@node("extract.tsdf", version="1", requires=("warp-lang", "scikit-image"))
+@node("extract.tsdf", version="2", requires=("warp-lang", "scikit-image"))
 def tsdf(
     gaussians: Gaussians,
     cameras: Cameras,
@@ -51,10 +55,17 @@ def tsdf(
     sdf_trunc_voxels: Annotated[float, Field(gt=0, lt=8, description="truncation distance in voxels (2DGS: 5)")] = 5.0,
     depth_trunc: Annotated[float | None, Field(gt=0, description="ignore depth beyond this camera z, scene units; None = no limit")] = None,
     depth: Literal["median", "expected"] = "median",
+    mode: Annotated[Literal["3dgs", "surfel"], Field(description="rasteriser mode for the depth maps: 3dgs = "
+                                                   "Gaussian-centre z; surfel = ray-disk intersection z")] = "surfel",
+    render_scale: Annotated[float, Field(gt=0, le=8, description="render the depth maps at this multiple of the "
+                                         "cameras' resolution (same poses, finer samples)")] = DEFAULT_RENDER_SCALE,
     alpha_min: Annotated[float, Field(ge=0, le=1, description="pixels with accumulated alpha below this are not integrated")] = 0.5,
     keep_components: Annotated[int, Field(ge=0, description="keep this many largest connected components (2DGS: 50); 0 = all")] = 50,
 ) -> Mesh:
     """Render depth + alpha per camera, fuse into a sparse bricked TSDF with Warp, marching cubes at 0.
+
+    Defaults (issue 18): median depth of the ray-disk intersection (``mode="surfel"``, no centre-depth bias
+    on tilted flat Gaussians), rendered at ``render_scale=2`` x the cameras' resolution.
 
     The volume covers the Gaussians' box (3σ-padded) plus the truncation; only 8³ bricks near observed
     depth are allocated, so 512³ fits in memory. Faces get the part id of the nearest Gaussian.
@@ -63,7 +74,7 @@ def tsdf(
     check_gaussians(gaussians, cameras, op)
     lo, hi = scene_box(gaussians)
     voxel = voxel_size_for(lo, hi, voxel_size, resolution, op)
-    maps = render_maps(gaussians, cameras, depth=depth, op=op)
+    maps = render_maps(gaussians, cameras, depth=depth, op=op, mode=mode, scale=render_scale)
     V, F, _ = fuse_to_mesh(maps.depth, maps.alpha, maps.w2c, maps.intrinsics, lo, hi, voxel=voxel,
                            sdf_trunc_voxels=sdf_trunc_voxels, depth_trunc=depth_trunc, alpha_min=alpha_min,
                            keep_components=keep_components)

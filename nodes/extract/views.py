@@ -41,8 +41,14 @@ def check_gaussians(gaussians: Gaussians, cameras: Cameras | None, op: str) -> N
 
 
 def render_maps(gaussians: Gaussians, cameras: Cameras, *, depth: str = "median", normals: bool = False,
-                op: str = "extract") -> ViewMaps:
-    """Render depth (+ alpha, optional normals) of every camera with the Warp rasteriser, one view at a time."""
+                op: str = "extract", mode: str = "3dgs", scale: float = 1.0) -> ViewMaps:
+    """Render depth (+ alpha, optional normals) of every camera with the Warp rasteriser, one view at a time.
+
+    mode: the rasteriser's mode ("3dgs": a Gaussian's depth is its centre's z; "surfel": the z of the
+    ray's intersection with the disk spanned by its two largest axes, so tilted flat Gaussians carry no
+    centre-depth bias). scale: render at round(scale x width) x round(scale x height) pixels with the
+    intrinsics scaled alike (same cameras, finer depth samples); the returned intrinsics are the scaled ones.
+    """
     import torch
 
     try:
@@ -54,15 +60,21 @@ def render_maps(gaussians: Gaussians, cameras: Cameras, *, depth: str = "median"
     g = gaussians
     t = lambda a: torch.from_numpy(np.ascontiguousarray(a, np.float32))  # noqa: E731
     means, ls, q, lo, sh = t(g.means), t(g.log_scales), t(g.quats), t(g.logit_opacities), t(g.sh)
-    C, H, W = len(cameras), cameras.height, cameras.width
+    if not scale > 0:
+        raise InputError(f"{op}: render scale must be > 0, got {scale}")
+    C = len(cameras)
+    H, W = max(1, round(cameras.height * scale)), max(1, round(cameras.width * scale))
     D = np.zeros((C, H, W), np.float32)
     A = np.zeros((C, H, W), np.float32)
     N = np.zeros((C, H, W, 3), np.float32) if normals else None
     K = intrinsics_of(cameras)
+    if scale != 1.0:
+        K = np.stack([K[:, 0] * W / cameras.width, K[:, 1] * H / cameras.height,
+                      K[:, 2] * W / cameras.width, K[:, 3] * H / cameras.height], 1)
     key = "median_depth" if depth == "median" else "depth"
     with torch.no_grad():
         for c in range(C):
-            out = rasterize(means, ls, q, lo, sh, t(cameras.w2c[c]), t(K[c]), W, H)
+            out = rasterize(means, ls, q, lo, sh, t(cameras.w2c[c]), t(K[c]), W, H, mode=mode)
             D[c] = out[key].numpy()
             A[c] = out["alpha"].numpy()
             if normals:

@@ -8,6 +8,8 @@ import extract_testkit as K
 from splatbridge import InputError, NodeError
 from splatbridge.artifacts import Gaussians
 from splatbridge.nodes.evaluate.mesh_metrics import evaluate_mesh
+from splatbridge.nodes.extract.delaunay import delaunay
+from splatbridge.nodes.extract.dmtet import dmtet
 from splatbridge.nodes.extract.levelset import opacity_levelset
 from splatbridge.nodes.extract.pivoting import ball_pivoting
 from splatbridge.nodes.extract.poisson import poisson
@@ -33,12 +35,14 @@ EXTRACTORS = {
     "surfels": lambda g, c: surfels(g, c, samples_per_disk=2, depth=7, max_points=8000),
     "opacity_levelset": lambda g, c: opacity_levelset(g, resolution=64),
     "ball_pivoting": lambda g, c: ball_pivoting(g),
+    "delaunay": lambda g, c: delaunay(g, c, n_bisect=4),
+    "dmtet": lambda g, c: dmtet(g, c, resolution=40, iterations=10, n_samples=5000),
 }
 # loose sanity bounds (fractions of the diagonal) for these small settings: 5000 Gaussians have a tangent
 # σ of ~1.4 mm = 1.3 % of the diagonal, and 3DGS depth is biased by about one σ on tilted surfaces.
 # Accuracy is asserted at full size in test_extract_tsdf_cad.py.
 CHAMFER_REL_MAX = {"tsdf": 0.025, "poisson_depth": 0.025, "poisson_centers": 0.025, "surfels": 0.025,
-                   "opacity_levelset": 0.04, "ball_pivoting": 0.025}
+                   "opacity_levelset": 0.04, "ball_pivoting": 0.025, "delaunay": 0.025, "dmtet": 0.025}
 
 
 @pytest.mark.parametrize("name", list(EXTRACTORS))
@@ -62,6 +66,10 @@ def test_nothing_to_extract_is_an_error(scene):
     clear = Gaussians(g.means, g.log_scales, g.quats, np.full(len(g), -20.0), g.sh)
     with pytest.raises(NodeError, match="opacity"):
         tsdf(clear, cams, resolution=32)
+    with pytest.raises(NodeError, match="opacity"):
+        delaunay(clear, cams)
+    with pytest.raises(NodeError, match="opacity"):
+        dmtet(clear, cams, resolution=16, iterations=1)
     away = cams.subset([0])
     away.w2c[0, :3, 3] += [0, 0, -1e4]  # every Gaussian behind the camera
     with pytest.raises(NodeError, match="render no depth"):
