@@ -12,7 +12,7 @@ nodes:
                params: {iterations: "${params.iterations}", test_every: "${params.test_every}", mesh_attraction: 1.0, sh_increase_every: 150}}
   pred:       {op: render.gaussians, inputs: {gaussians: fitted, cameras: cameras}}
   images:     {op: evaluate.images, inputs: {pred: pred, target: gt}, params: {test_every: "${params.test_every}", mask: true}}
-  surface:    {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}"}}
+  surface:    {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}", mode: 3dgs, render_scale: 2}}
   cleaned:    {op: repair.remove_small_components, inputs: {mesh: surface}}
   repaired:   {op: repair.watertight, inputs: {mesh: cleaned}}
   geometry:   {op: evaluate.mesh, inputs: {pred: repaired, reference: mesh}}
