@@ -51,6 +51,7 @@ class SceneServer:
         self.scene = scene
         self.server = viser.ViserServer(host=host, port=port, label="splatbridge view", verbose=False)
         self.handles: dict[str, list] = {}
+        self.part_filters: dict[str, tuple[list, object]] = {}  # layer -> ([(part id, checkbox)], redraw)
         self.lock = threading.Lock()
         s = self.server
         s.scene.set_up_direction("+z" if scene.frame == "z_up" else "+y")
@@ -135,6 +136,7 @@ class SceneServer:
 
         for _, b in boxes:
             b.on_update(apply)
+        self.part_filters[layer.name] = (boxes, apply)
 
     # -- scene
     def set_visible(self, layer: Layer, on: bool) -> None:

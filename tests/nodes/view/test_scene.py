@@ -146,3 +146,28 @@ def test_single_files_mesh_glb_step_transforms(run_dir, tmp_path):
         open_path(tmp_path / "x.txt")
     with pytest.raises(InputError, match="no such file"):
         open_path(tmp_path / "absent.ply")
+
+
+def test_server_draws_startup_layers_and_filters_parts(run_dir):
+    """The viser side without a browser: startup layers drawn, the part filter redraws only the checked parts."""
+    import socket
+
+    from splatbridge.nodes.view.server import SceneServer
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    srv = SceneServer(open_path(run_dir), port=port)
+    try:
+        drawn = []
+        orig = srv.server.scene.add_gaussian_splats
+        srv.server.scene.add_gaussian_splats = lambda name, **kw: drawn.append(len(kw["centers"])) or orig(name, **kw)
+        srv.show_startup_layers()
+        assert sorted(srv.handles) == ["cameras", "fitted"] and len(srv.handles["cameras"]) == 4  # one frustum a view
+        boxes, _ = srv.part_filters["fitted"]
+        assert [b.label.split(" ")[0] for _, b in boxes] == ["block", "post"]
+        boxes[1][1].value = False  # untick "post": its on_update redraws
+        n_block = int(np.sum(_layer(srv.scene, "fitted").items()[0].data["part_id"] == 0))
+        assert drawn == [1500, n_block] and len([h for h in srv.handles["fitted"]]) == 1
+    finally:
+        srv.stop()
