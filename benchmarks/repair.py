@@ -81,20 +81,21 @@ def _trimesh_repair(mesh: Mesh):
 def _run(name, fn):
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         try:
             V, F = fn()
             err = None
         except Exception as exc:  # a method that fails is a row, not the end of the benchmark
             V, F, err = None, None, f"{type(exc).__name__}: {str(exc)[:160]}"
-        secs = time.perf_counter() - t
+        secs, cpu = time.perf_counter() - t, time.process_time() - c
     if err:
-        return {"name": name, "s": secs, "faces": 0, "verdict": f"raised {err}", "volume": float("nan"), "warnings": len(w)}
+        return {"name": name, "s": secs, "cpu": cpu, "faces": 0, "verdict": f"raised {err}", "volume": float("nan"),
+                "warnings": len(w)}
     import trimesh
 
     problems = watertight_problems(V, F)
     vol = float(trimesh.Trimesh(V, F, process=False).volume) if len(F) else float("nan")
-    return {"name": name, "s": secs, "faces": len(F), "verdict": "pass" if not problems else "; ".join(problems),
+    return {"name": name, "s": secs, "cpu": cpu, "faces": len(F), "verdict": "pass" if not problems else "; ".join(problems),
             "volume": vol, "warnings": len(w)}
 
 
@@ -125,11 +126,12 @@ def main() -> int:
     lines = [f"## Repair: repair.watertight ({'tiny' if a.tiny else 'full'} run)", "",
              f"Input: {src}, {mesh.summary()}; 1-min load average {load:.1f} on {os.cpu_count()} cores at the end. "
              "Every result checked by `nodes/repair/checks.py` (manifold3d, trimesh closed / winding / volume, one "
-             f"fan per vertex). Target: ours (auto) <= {TARGET_S:g} s on the demo mesh.", "",
-             "| method | s | × ours (auto) | faces | volume / ours | watertight checks | warnings |",
-             "|---|---|---|---|---|---|---|"]
+             f"fan per vertex). Target: ours (auto) <= {TARGET_S:g} s on the demo mesh. CPU s = this process's CPU "
+             "time (all threads): the load-independent figure on a shared machine.", "",
+             "| method | wall s | CPU s | × ours (auto), CPU | faces | volume / ours | watertight checks | warnings |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['name']} | {r['s']:.2f} | {r['s'] / ours['s']:.2f} | {r['faces']} | "
+        lines.append(f"| {r['name']} | {r['s']:.2f} | {r['cpu']:.2f} | {r['cpu'] / ours['cpu']:.2f} | {r['faces']} | "
                      f"{r['volume'] / ours['volume']:.4f} | {r['verdict']} | {r['warnings']} |")
     lines.append("")
     text = "\n".join(lines)

@@ -14,6 +14,7 @@ dropped, the rest is fused and sewn, and ``info`` names each dropped primitive a
 
 from __future__ import annotations
 
+import threading
 from typing import Annotated
 
 import numpy as np
@@ -239,7 +240,16 @@ class FuseFailed(Exception):
 # catches a child that stopped using CPU: this x the CPU budget + FUSE_WALL_SLACK_S (measured: load 16 on
 # 2 cores stretched one General Fuse 16x, 7.8 CPU s in 126 s)
 FUSE_WALL_FACTOR = 40.0
+SEARCH_BUDGETS = 2.0  # the bisection fallback may spend this many per-fuse budgets (CPU) in all
 FUSE_WALL_SLACK_S = 60.0
+
+
+_FUSE_CPU = threading.local()  # .spent: CPU seconds of this thread's budgeted (forked) fuses so far
+
+
+def fuse_cpu_spent() -> float:
+    """CPU seconds used by this thread's budgeted General Fuse children so far."""
+    return float(getattr(_FUSE_CPU, "spent", 0.0))
 
 
 def _fuse_in_process(faces: list, fuzzy: float):
@@ -309,14 +319,16 @@ def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
         wall = FUSE_WALL_FACTOR * cpu_budget_s + FUSE_WALL_SLACK_S
         deadline = time.monotonic() + wall
         while True:
-            done, st = os.waitpid(pid, os.WNOHANG)
+            done, st, usage = os.wait4(pid, os.WNOHANG)
             if done:
                 break
             if time.monotonic() > deadline:
                 os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
+                _, st, usage = os.wait4(pid, 0)
+                _FUSE_CPU.spent = getattr(_FUSE_CPU, "spent", 0.0) + usage.ru_utime + usage.ru_stime
                 raise FuseFailed(f"did not finish within {wall:.0f} s wall clock")
             time.sleep(0.05)
+        _FUSE_CPU.spent = getattr(_FUSE_CPU, "spent", 0.0) + usage.ru_utime + usage.ru_stime
         if os.WIFSIGNALED(st):
             sig = os.WTERMSIG(st)
             if sig in (signal.SIGXCPU, signal.SIGKILL):
@@ -350,24 +362,35 @@ def general_fuse(faces: list, fuzzy: float, cpu_budget_s: float | None = None):
     return _fuse_forked(faces, fuzzy, cpu_budget_s)
 
 
-def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None,
-                   max_calls: int | None = None) -> tuple[list[int], dict[int, str], int]:
-    """(kept, {dropped face: why}, fuse calls): the faces, taken in ``order``, that General Fuse accepts together.
+def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None, max_calls: int | None = None,
+                   cpu_budget_s: float | None = None, return_result: bool = False):
+    """(kept, {dropped face: why}, fuse calls[, fuse result of ``kept`` in that order when return_result]):
+    the faces, taken in ``order``, that General Fuse accepts together.
 
     Faces are added in bisected chunks: a chunk that fuses with those kept so far is kept whole; one that
     does not is split in halves and each half tried again, down to single faces, which are dropped. With k
     offending faces among n this costs O(k log n) extra fuses; a face that conflicts with an earlier
-    (larger) one is the one dropped. After ``max_calls`` fuses the faces not yet tried are dropped too."""
+    (larger) one is the one dropped. After ``max_calls`` fuses, or once the budgeted fuses of this search
+    have used ``cpu_budget_s`` CPU seconds, the faces not yet tried are dropped too."""
     fuse = fuse or general_fuse
     kept: list[int] = []
     dropped: dict[int, str] = {}
     calls = 0
+    cpu0 = fuse_cpu_spent()
+    last: dict = {}  # the fuse result of the faces in ``kept``, in that order (fused last, successfully)
+
+    def spent() -> str | None:
+        if max_calls is not None and calls >= max_calls:
+            return f"not tried: the {max_calls} General Fuse tries allowed for the search were spent"
+        if cpu_budget_s is not None and fuse_cpu_spent() - cpu0 >= cpu_budget_s:
+            return f"not tried: the search's budget of {cpu_budget_s:g} CPU s was spent"
+        return None
 
     def fuses(idx: list[int]) -> str | None:
         nonlocal calls
         calls += 1
         try:
-            fuse([faces[i] for i in idx], fuzzy)
+            last["result"] = fuse([faces[i] for i in idx], fuzzy)  # for exactly kept + this chunk, in order
             return None
         except FuseFailed as exc:
             return str(exc)
@@ -375,9 +398,10 @@ def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None,
     def add(chunk: list[int], why: str | None = None) -> None:
         if not chunk:
             return
-        if max_calls is not None and calls >= max_calls:
+        out = spent()
+        if out:
             for k in chunk:
-                dropped[k] = f"not tried: the {max_calls} General Fuse tries allowed for the search were spent"
+                dropped[k] = out
             return
         if why is None:
             why = fuses(kept + chunk)
@@ -392,10 +416,13 @@ def fusible_subset(faces: list, order: list[int], fuzzy: float, fuse=None,
         add(chunk[h:])
 
     add(list(order), why="the whole set failed")  # called only once the whole set has failed
+    if return_result:
+        return kept, dropped, calls, last.get("result")
     return kept, dropped, calls
 
 
-def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support, tolerance, fuzzy, cpu_budget_s=None):
+def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support, tolerance, fuzzy, cpu_budget_s=None,
+                  fused=None):
     """General Fuse at one fuzzy value, keep supported fragments, sew; returns (shape, info)."""
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid, BRepBuilderAPI_Sewing
     from OCP.BRepCheck import BRepCheck_Analyzer
@@ -406,7 +433,7 @@ def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support,
     from OCP.TopoDS import TopoDS
 
     progress(1, 4, "intersecting faces")
-    frags_of, result = general_fuse(faces, fuzzy, cpu_budget_s)
+    frags_of, result = fused if fused is not None else general_fuse(faces, fuzzy, cpu_budget_s)
     BRepMesh_IncrementalMesh(result, max(margin / 8, 1e-6), False, 0.3, False)
     progress(2, 4, "selecting fragments")
     kept, kept_types, dropped = [], [], 0
@@ -495,11 +522,11 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     kw = dict(margin=margin, support_distance=support_distance, min_support=min_support, tolerance=tolerance)
     attempts, failures = [], []
 
-    def attempt(sub: list[int], fuzzy: float) -> str | None:
+    def attempt(sub: list[int], fuzzy: float, fused=None) -> str | None:
         """None when it gave a shape (appended to attempts), else General Fuse's failure."""
         try:
             shape, info = _fuse_and_sew([faces[i] for i in sub], [trees[i] for i in sub], [items[i] for i in sub],
-                                        fuzzy=fuzzy, cpu_budget_s=cpu_budget_s, **kw)
+                                        fuzzy=fuzzy, cpu_budget_s=cpu_budget_s, fused=fused, **kw)
         except FuseFailed as exc:
             failures.append(f"fuzzy {fuzzy:.3g}, {len(sub)} faces: {exc}")
             return str(exc)
@@ -521,10 +548,11 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
         max_calls = 4 * int(np.ceil(np.log2(len(faces) + 1))) + 8
         for fuzzy in fuzzies:
             progress(1, 4, f"General Fuse failed on all {len(faces)} faces; bisecting at fuzzy {fuzzy:.3g}")
-            kept, bad, calls = fusible_subset(faces, order, fuzzy, max_calls=max_calls,
-                                              fuse=lambda fs, z: general_fuse(fs, z, cpu_budget_s))
-            if kept:
-                attempt(sorted(kept), fuzzy)
+            kept, bad, calls, fused = fusible_subset(
+                faces, order, fuzzy, max_calls=max_calls, fuse=lambda fs, z: general_fuse(fs, z, cpu_budget_s),
+                cpu_budget_s=None if cpu_budget_s is None else SEARCH_BUDGETS * cpu_budget_s, return_result=True)
+            if kept:  # the search's last successful fuse is exactly the kept faces: sew from it
+                attempt(kept, fuzzy, fused if fused is not None else (general_fuse([faces[kept[0]]], fuzzy) if len(kept) == 1 else None))
             if attempts:
                 dropped = [{"primitive": k, "type": items[k]["type"], "n_inliers": len(items[k]["inliers"]),
                             "why": f"{bad[k]} (fuzzy {fuzzy:.3g}, search of {calls} fuse tries)"} for k in sorted(bad)]
@@ -556,7 +584,7 @@ def brep(
     support_distance: Annotated[float | None, Field(gt=0, description="a fragment point is supported within this distance of an inlier, scene units; None: 3× the median sample spacing")] = None,
     min_support: Annotated[float, Field(gt=0, lt=1, description="share of a fragment's area that must be supported to keep it")] = 0.5,
     tolerance: Annotated[float | None, Field(gt=0, description="fuse and sewing tolerance, scene units; None: 1e-4 of the bbox diagonal")] = None,
-    fuse_cpu_budget_s: Annotated[float | None, Field(gt=0, description="CPU seconds one OCP General Fuse may take (it runs in a forked process); over it counts as a failure, and the faces it cannot fuse in time are dropped; None: unlimited, in-process")] = 120.0,
+    fuse_cpu_budget_s: Annotated[float | None, Field(gt=0, description="CPU seconds one OCP General Fuse may take (it runs in a forked process); over it counts as a failure, and the bisection fallback then has twice this in all, dropping the faces it could not fuse in time; None: unlimited, in-process")] = 60.0,
 ) -> BRep:
     """Build an analytic B-rep (one face per primitive region, edges from face/face intersections).
 
