@@ -24,9 +24,10 @@ EPS_MIN_FRACTION = 1e-4  # ... and at least 1e-4 of the diagonal (float64 headro
 SPACING_FACTOR = 2.0  # cluster ε: at least this many 90th-percentile nearest-neighbour spacings
 MIN_POINTS_FLOOR = 30  # smallest primitive, in points, when min_points is not given ...
 MIN_POINTS_FRACTION = 0.002  # ... or this share of the points when that is larger (bounds the search)
+NOISY_MIN_POINTS_FRACTION = 0.01  # ... or, when the noise exceeds the sample spacing, CGAL's 1 %
 NORMAL_NOISE_FACTOR = 3.0  # normal threshold: 3 σ of the normals' noise ...
 NORMAL_MIN_DEG, NORMAL_MAX_DEG = 10.0, float(np.degrees(np.arccos(0.9)))  # ... within 10° and CGAL's |cos| 0.9
-_NOISE_K = 12  # neighbours of the local-plane noise estimate
+_NOISE_K = 48  # neighbours of the noise estimate: a neighbourhood wider than the noise (kNN at noise > spacing picks one noise layer)
 _NOISE_QUERIES = 4000  # points (evenly strided) that enter the spacing and noise estimates
 _NORMAL_K = 8  # neighbours of the PCA normal estimate for points without normals
 
@@ -66,18 +67,24 @@ def sample_stats(P: np.ndarray, normals: np.ndarray | None = None) -> dict:
     """Spacing and noise of points ``P`` (N, 3), from an evenly strided subset of ≤ ~4000 query points.
 
     spacing / spacing_p90 : median / 90th percentile nearest-neighbour distance, scene units
-    noise : robust σ of the distance of a point's neighbourhood to its own least-squares plane (≈ the
-    measurement noise; on clean samples of smooth surfaces only the curvature's small share), scene units
+    noise : robust σ (1.4826 · median) of each query point's distance to the least-squares plane of its
+    neighbours (≈ the measurement noise; on clean samples of smooth surfaces only the curvature's small
+    share), scene units
     normal_noise_deg (with ``normals``) : median angle between a point's normal and its neighbours', degrees
     """
     Q = P[::max(1, len(P) // _NOISE_QUERIES)]
     k = min(_NOISE_K, len(P))
     d, nb = cKDTree(P).query(Q, k)
     nn = d[:, 1] if k > 1 else np.zeros(len(Q))
-    X = P[nb] - P[nb].mean(1, keepdims=True)
-    lam = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", X, X) / max(k - 3, 1))[:, 0]
+    # leave-one-out: the query point's distance to the plane of its neighbours (without itself); a plane
+    # fitted through the point would absorb part of its noise and halve the estimate
+    Y = P[nb[:, 1:]]
+    c = Y.mean(1)
+    X = Y - c[:, None]
+    nrm = np.linalg.eigh(np.einsum("nki,nkj->nij", X, X))[1][:, :, 0]
+    resid = np.abs(((Q - c) * nrm).sum(1))
     out = {"spacing": float(np.median(nn)), "spacing_p90": float(np.percentile(nn, 90)),
-           "noise": float(np.median(np.sqrt(np.maximum(lam, 0.0))))}
+           "noise": float(1.4826 * np.median(resid) / np.sqrt(1 + 1 / max(k - 1, 1)))}
     if normals is not None:
         Nq = normals[nb]
         c = np.abs(np.einsum("nkj,nj->nk", Nq[:, 1:], normals[::max(1, len(P) // _NOISE_QUERIES)]))
@@ -105,7 +112,10 @@ def resolve_parameters(P: np.ndarray, epsilon: float | None, cluster_epsilon: fl
     else:
         ceps = cluster_epsilon
     if min_points is None:
-        n_min = max(MIN_POINTS_FLOOR, int(round(MIN_POINTS_FRACTION * len(P))))
+        # a cloud noisier than its spacing cannot resolve small faces, and its noise tails beyond ε would
+        # become layers of spurious primitives: there the smallest primitive is CGAL's 1 % of the points
+        frac = MIN_POINTS_FRACTION if st["noise"] <= st["spacing"] else NOISY_MIN_POINTS_FRACTION
+        n_min = max(MIN_POINTS_FLOOR, int(round(frac * len(P))))
     else:
         n_min = int(round(min_points * len(P)))
     if normal_threshold is None:
@@ -123,7 +133,7 @@ def primitives(
     epsilon: Annotated[float | None, Field(gt=0, description="max point-to-surface distance of an inlier, scene units; None: 3 σ of the sample noise, at least one median sample spacing, at most 1 % of the bbox diagonal")] = None,
     cluster_epsilon: Annotated[float | None, Field(gt=0, description="max gap inside one connected inlier region, scene units; None: 8 sample spacings (90th percentile) capped at 1 % of the bbox diagonal, at least 2 spacings and ε")] = None,
     normal_threshold: Annotated[float | None, Field(gt=0, lt=1, description="min |cos| between point and surface normal of an inlier; None: from the normals' noise (3 σ of the angle between neighbours' normals, 10°..25.8°, i.e. |cos| 0.985..0.9)")] = None,
-    min_points: Annotated[float | None, Field(gt=0, le=1, description="smallest primitive, as a fraction of the points; None: 30 points or 0.2 % of them, whichever is more (small holes stay findable at any cloud size)")] = None,
+    min_points: Annotated[float | None, Field(gt=0, le=1, description="smallest primitive, as a fraction of the points; None: 30 points or 0.2 % of them, whichever is more (small holes stay findable at any cloud size); 1 % when the noise exceeds the sample spacing")] = None,
     probability: Annotated[float, Field(gt=0, lt=1, description="accepted probability of missing a larger candidate (stop rule)")] = 0.05,
     types: Annotated[list[PrimitiveType], Field(min_length=1, description="primitive types to detect")] = ["plane", "sphere", "cylinder", "cone", "torus"],
     seed: int = 0,

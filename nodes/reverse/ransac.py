@@ -40,6 +40,7 @@ _SIMPLER_KEEP = 0.98  # a rival type must explain this share of the chosen one's
 _RMS_SLACK, _RMS_FLOOR = 1.25, 0.02  # ... and have RMS <= 1.25 · best RMS + 0.02 ε to win by simplicity
 _REASSIGN_GAIN = 0.05  # a point moves to another primitive only when that is closer by 5 % of ε (no ping-pong
 # between coincident surfaces such as two coaxial cylinders of one radius)
+_TAIL_RMS, _TAIL_REACH = 0.3, 2.5  # noise tails: beside a primitive with RMS > 0.3 ε, within 2.5 ε of it
 _TIGHT_MIN = 0.1  # the noise-adaptive extraction distance never drops below 0.1 ε
 
 
@@ -229,6 +230,19 @@ def _tight_inliers(kind, p, P, N, idx, eps, cos_min, cell):
     sigma = 1.4826 * float(np.median(d[0]))
     tight = float(np.clip(3 * sigma, _TIGHT_MIN * eps, eps))
     return _inliers(kind, p, P, N, tight, cos_min, cell)
+
+
+def _noise_tail(items, kind, X, Nx, eps, cos_min) -> bool:
+    """True when a new shape is the noise beyond ε of a noisy primitive already found: most of its points lie
+    within ``_TAIL_REACH`` ε of that primitive (same type, RMS above ``_TAIL_RMS`` ε). Clean fits (RMS ≈ 0)
+    have no tails, so thin walls (parallel faces closer than 2 ε) stay apart."""
+    for it in items:
+        if it["type"] != kind or it["rms"] < _TAIL_RMS * eps:
+            continue
+        d, c = shapes.distances(kind, it["params"][None], X, Nx)
+        if ((d[0] < _TAIL_REACH * eps) & (c[0] > cos_min)).mean() > 0.8:
+            return True
+    return False
 
 
 def merge_duplicates(items, points, normals, eps, cos_min, cell, rng):
@@ -421,8 +435,10 @@ def _efficient_ransac(points, normals, *, epsilon, cluster_epsilon, normal_thres
                 break
             continue
         d, _ = shapes.distances(t, p[None], P[idx], N[idx])
-        res.items.append({"type": t, "params": p, "inliers": remaining[idx], "rms": float(np.sqrt((d ** 2).mean()))})
         keep = np.ones(Nr, bool)
+        if not _noise_tail(res.items, t, P[idx], N[idx], epsilon, normal_threshold):
+            res.items.append({"type": t, "params": p, "inliers": remaining[idx], "rms": float(np.sqrt((d ** 2).mean()))})
+        # (a noise tail's points leave the search unassigned: they belong to a surface already found)
         keep[idx] = False
         remaining = remaining[keep]
     res.items = reassign(res.items, points, normals, epsilon, normal_threshold)
