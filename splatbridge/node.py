@@ -2,7 +2,9 @@
 
 The function's signature is its wiring: positional parameters annotated with Artifact types are the
 inputs, keyword-only parameters are the params (validated by a pydantic model built from the
-signature, ``extra="forbid"``), and the return annotation is the output type. The decorated function is
+signature, ``extra="forbid"``), and the return annotation is the output type. An op with many params
+may state them once in a pydantic config model instead (nerfstudio style): ``@node(..., params=FitConfig)``
+on ``def f(a: A, **params)``; the model is then the params model as it is. The decorated function is
 returned unchanged apart from a ``__splatbridge__`` attribute, so it stays callable without the engine.
 """
 
@@ -128,7 +130,8 @@ def _artifact_type(annotation, where: str) -> tuple[type[Artifact], bool]:
 
 
 def node(op: str, *, version: str = "1", requires: tuple[str, ...] | list[str] = (), description: str | None = None,
-         always_run: bool = False, resources: dict[str, int] | None = None, thread_safe: bool = True):
+         always_run: bool = False, resources: dict[str, int] | None = None, thread_safe: bool = True,
+         params: type[pydantic.BaseModel] | None = None):
     """Declare a graph operation named ``op`` (namespaced: ``sample.poisson_disk``, ``myorg.sampler``).
 
     version: bump by hand when behaviour changes (the node's source hash is in the cache key too).
@@ -141,6 +144,9 @@ def node(op: str, *, version: str = "1", requires: tuple[str, ...] | list[str] =
     thread_safe: False when two calls of this op must never overlap (its own resource ``op:<op>``).
     always_run: for ops whose point is a side effect (writing a file the user named): run every time,
         so a deleted export is rewritten; the result is still stored, so downstream nodes can hit.
+    params: a pydantic model (``extra="forbid"``) holding the op's params, each field with its type,
+        default, constraints and description; the function then takes them as ``**params`` (called with
+        the validated values, field by field) and declares no keyword-only params of its own.
     """
     if not isinstance(op, str) or "." not in op or op.startswith(".") or op.endswith("."):
         raise PluginError(f"op name must be namespaced like 'sample.poisson_disk', got {op!r}")
@@ -158,6 +164,11 @@ def node(op: str, *, version: str = "1", requires: tuple[str, ...] | list[str] =
                 if p.default is not inspect.Parameter.empty and p.default is not None:
                     raise PluginError(f"{where}: input '{p.name}' may only default to None")
                 inputs.append(InputSpec(p.name, t, optional or p.default is None))
+            elif p.kind == p.KEYWORD_ONLY and params is not None:
+                raise PluginError(f"{where}: param '{p.name}' is declared in the signature and params= "
+                                  f"{params.__name__} is given; state the params once, in the model")
+            elif p.kind == p.VAR_KEYWORD and params is not None:
+                continue
             elif p.kind == p.KEYWORD_ONLY:
                 if ann is inspect.Parameter.empty:
                     raise PluginError(f"{where}: param '{p.name}' needs a type annotation")
@@ -168,9 +179,15 @@ def node(op: str, *, version: str = "1", requires: tuple[str, ...] | list[str] =
         out = hints.get("return")
         if not (isinstance(out, type) and issubclass(out, Artifact)):
             raise PluginError(f"{where}: return annotation must be an Artifact type, got {out!r}")
-        model = pydantic.create_model(
-            f"{fn.__name__}_params", __config__=pydantic.ConfigDict(extra="forbid", arbitrary_types_allowed=True), **fields
-        )
+        if params is None:
+            model = pydantic.create_model(
+                f"{fn.__name__}_params", __config__=pydantic.ConfigDict(extra="forbid", arbitrary_types_allowed=True),
+                **fields)
+        elif isinstance(params, type) and issubclass(params, pydantic.BaseModel) and \
+                params.model_config.get("extra") == "forbid":
+            model = params
+        else:
+            raise PluginError(f"{where}: params must be a pydantic model with extra='forbid', got {params!r}")
         doc = description or (inspect.getdoc(fn) or "").split("\n\n")[0].replace("\n", " ")
         res = dict(resources or {})
         bad = [k for k, v in res.items() if not isinstance(k, str) or not isinstance(v, int) or v < 1]

@@ -16,25 +16,36 @@ opacity and size, under a maximum count.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated, ClassVar
 
+import pydantic
 import torch
+from pydantic import Field
 
 from ..render.reference import quat_to_rotmat
 from .model import SplatModel
 
 
-@dataclass(frozen=True)
-class DensityConfig:
-    grad_threshold: float = 2e-4     # NDC units, INRIA's default
-    percent_dense: float = 0.03      # clone/split boundary, fraction of the extent (INRIA: 0.01 of a camera
-    #                                  radius ~3x the object's, i.e. ~0.03 of the object's half-diagonal)
-    prune_opacity: float = 0.005     # INRIA
-    prune_opacity_mesh: float = 0.001
-    prune_scale: float = 0.3         # fraction of the extent (INRIA: 0.1 of the camera radius)
-    prune_screen_px: int = 0         # 0 = off
-    max_count: int = 1_000_000
-    split_factor: float = 1.6
+class DensityConfig(pydantic.BaseModel):
+    """The density-control params of ``fit.gaussians`` (flat in its params; ``FitConfig`` extends this)."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    grad_threshold: Annotated[float, Field(gt=0, description="clone/split when the mean view-space gradient "
+                                           "(NDC units, as INRIA) exceeds this")] = 2e-4
+    # clone/split boundary, fraction of the extent (INRIA: 0.01 of a camera radius ~3x the object's, i.e.
+    # ~0.03 of the object's half-diagonal)
+    percent_dense: Annotated[float, Field(gt=0, description="Gaussians larger than this fraction of the extent "
+                                          "are split, smaller ones cloned")] = 0.03
+    prune_opacity: Annotated[float, Field(ge=0, lt=1, description="prune below this opacity")] = 0.005  # INRIA
+    prune_opacity_mesh: Annotated[float, Field(ge=0, lt=1, description="prune threshold for Gaussians initialised "
+                                               "on the mesh (keeps thin parts)")] = 0.001
+    # fraction of the extent (INRIA: 0.1 of the camera radius)
+    prune_scale: Annotated[float, Field(gt=0, description="prune when the largest scale exceeds this fraction of "
+                                        "the extent")] = 0.3
+    prune_screen_px: Annotated[int, Field(ge=0, description="prune when the screen radius exceeds this (0 = off)")] = 0
+    max_count: Annotated[int, Field(gt=0, description="densification never grows N beyond this")] = 1_000_000
+    split_factor: ClassVar[float] = 1.6  # split children's scales are divided by this (3DGS); not a param
 
 
 def mean_view_gradient(model: SplatModel, width: int, height: int) -> torch.Tensor:

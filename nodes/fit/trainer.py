@@ -16,14 +16,18 @@ in this node's cache key; there is no fallback to the dense reference.
 
 from __future__ import annotations
 
+import contextvars
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+import pydantic
 import torch
+from pydantic import Field
 
 from splatbridge import InputError, NodeError, atomic, progress
 from splatbridge.artifacts import Cameras, Gaussians, Mesh, RenderSet, write_gaussians_ply
@@ -42,42 +46,98 @@ def held_out_mask(n_views: int, test_every: int) -> np.ndarray:
     return (idx % test_every == 0) if test_every > 0 else np.zeros(n_views, bool)
 
 
-@dataclass
-class FitConfig:
-    """Every knob of the fit; the ``fit.gaussians`` node documents each one."""
+_ENGINE_VALIDATION = contextvars.ContextVar("fit_config_engine_validation", default=False)
 
-    iterations: int = 1000
-    lr_means: float = 5e-4           # x extent, decays exponentially to lr_means_final x extent
-    lr_means_final: float = 5e-6
-    lr_log_scales: float = 5e-3
-    lr_quats: float = 1e-3
-    lr_opacity: float = 2.5e-2
-    lr_sh: float = 1e-2              # DC (INRIA 2.5e-3 over 30k steps; CPU runs are ~10x shorter); bands: / 20
-    lambda_dssim: float = 0.2
-    sh_degree: int | None = None     # None: the input's degree
-    sh_increase_every: int = 250
-    mesh_attraction: float = 0.0
-    flatness: float = 0.0
-    max_normal_scale: float = 0.0    # > 0: clamp the smallest scale to this fraction of the extent
-    opacity_entropy: float = 0.0
-    depth_normal: float = 0.0
-    depth_normal_from: int = 0
-    mode: str = "3dgs"               # "surfel": train 2DGS disks (render.autograd mode="surfel")
-    distortion: float = 0.0          # 2DGS depth distortion weight (surfel mode), on the distortion / extent²
-    distortion_from: int = 0
-    densify_from: int = 100
-    densify_until: int = 0           # 0: iterations // 2
-    densify_every: int = 100
-    density: DensityConfig = field(default_factory=DensityConfig)
-    opacity_reset_every: int = 0     # 0 = off (INRIA: 3000 of 30000)
-    densify: bool = True
-    test_every: int = 0
-    eval_every: int = 0              # 0: only at the end
-    checkpoint_every: int = 0
-    checkpoint_dir: str | None = None
-    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    from_mesh: bool | None = None    # None: True when a mesh is given or the Gaussians are mesh-bound
+
+class FitConfig(DensityConfig):
+    """Every param of ``fit.gaussians``, stated once: the op's params model (``@node(params=FitConfig)``),
+    also the config of the plain function ``fit_gaussians``. The density-control fields come from
+    ``DensityConfig``. Built in Python, bad values raise an ``InputError`` naming each field."""
+
+    iterations: Annotated[int, Field(gt=0, description="optimiser steps, one training view each")] = 1000
+    lr_means: Annotated[float, Field(gt=0, description="initial position lr, as a fraction of the extent (half the "
+                                     "object's bbox diagonal); decays exponentially to lr_means_final")] = 5e-4
+    lr_means_final: Annotated[float, Field(gt=0, description="final position lr, fraction of the extent")] = 5e-6
+    lr_log_scales: Annotated[float, Field(gt=0, description="lr of the log standard deviations")] = 5e-3
+    lr_quats: Annotated[float, Field(gt=0, description="lr of the (unnormalised) wxyz quaternions")] = 1e-3
+    lr_opacity: Annotated[float, Field(gt=0, description="lr of the logit opacities")] = 2.5e-2
+    # DC (INRIA 2.5e-3 over 30k steps; CPU runs are ~10x shorter)
+    lr_sh: Annotated[float, Field(gt=0, description="lr of the SH DC term; higher bands use lr_sh / 20")] = 1e-2
+    lambda_dssim: Annotated[float, Field(ge=0, le=1, description="weight of D-SSIM against L1 (3DGS: 0.2)")] = 0.2
+    sh_degree: Annotated[int | None, Field(ge=0, le=3, description="SH degree of the result; None = the input's")] = None
+    sh_increase_every: Annotated[int, Field(ge=0, description="raise the active SH degree by one every this many "
+                                            "steps, starting at 0 (0 = full degree from the start)")] = 250
+    mesh_attraction: Annotated[float, Field(ge=0, description="weight of mean distance of the means to 'mesh' "
+                                            "over its bbox diagonal (needs the mesh input); 2-5 keeps splats on the surface")] = 0.0
+    flatness: Annotated[float, Field(ge=0, description="weight of the mean smallest scale over the extent")] = 0.0
+    max_normal_scale: Annotated[float, Field(ge=0, description="clamp the smallest scale to this fraction of "
+                                             "the extent after each step (0 = off)")] = 0.0
+    opacity_entropy: Annotated[float, Field(ge=0, description="weight of the opacities' binary entropy")] = 0.0
+    depth_normal: Annotated[float, Field(ge=0, description="weight of 2DGS depth-normal consistency "
+                                         "(rendered normal vs normal of the rendered depth)")] = 0.0
+    depth_normal_from: Annotated[int, Field(ge=0, description="first step with depth-normal consistency")] = 0
+    mode: Annotated[Literal["3dgs", "surfel"], Field(description="3dgs = ellipsoids; surfel = 2DGS disks "
+                                                   "(ray-splat intersection depth, disk normals)")] = "3dgs"
+    distortion: Annotated[float, Field(ge=0, description="weight of the 2DGS depth distortion Σ wᵢwⱼ(zᵢ−zⱼ)² "
+                                       "over extent² (surfel mode only; 2DGS schedule: from 10 % of the steps)")] = 0.0
+    distortion_from: Annotated[int, Field(ge=0, description="first step with the distortion loss")] = 0
+    densify: Annotated[bool, Field(description="adaptive density control (clone / split / prune)")] = True
+    densify_from: Annotated[int, Field(ge=0, description="first densification step")] = 100
+    densify_until: Annotated[int, Field(ge=0, description="last densification step (0 = iterations // 2)")] = 0
+    densify_every: Annotated[int, Field(gt=0, description="steps between densifications")] = 100
+    # INRIA: 3000 of 30000
+    opacity_reset_every: Annotated[int, Field(ge=0, description="reset opacities to <= 0.01 every this many "
+                                              "steps while densifying (0 = off)")] = 0
+    test_every: Annotated[int, Field(ge=0, description="hold out cameras i % test_every == 0 (never trained "
+                                     "on); 0 = train on all")] = 0
+    eval_every: Annotated[int, Field(ge=0, description="held-out evaluation period in steps (0 = at the end)")] = 0
+    checkpoint_every: Annotated[int, Field(ge=0, description="write a checkpoint every this many steps "
+                                           "(needs checkpoint_dir)")] = 0
+    checkpoint_dir: Annotated[str | None, Field(description="directory for step_NNNNNN.ply, final.ply and "
+                                                "history.json (atomic writes); None = none")] = None
+    background: Annotated[list[float], Field(min_length=3, max_length=3, description="RGB in [0, 1] the "
+                                             "target was rendered over")] = [0.0, 0.0, 0.0]
+    from_mesh: Annotated[bool | None, Field(description="the input Gaussians were initialised on the mesh (lower "
+                                            "prune threshold); None = when 'mesh' is given or they are bound")] = None
     seed: int = 0
+
+    def __init__(self, density: DensityConfig | None = None, **params):
+        """``FitConfig(iterations=..., density=DensityConfig(...))``: a given DensityConfig fills the
+        density fields (a field also given by name is an error). Bad values: one InputError naming each.
+        The engine validates through ``model_validate`` and gets pydantic's errors, field by field."""
+        if _ENGINE_VALIDATION.get():
+            super().__init__(**params, **({} if density is None else {"density": density}))
+            return
+        if density is not None:
+            both = sorted(set(params) & set(DensityConfig.model_fields))
+            if both:
+                raise InputError(f"fit.gaussians: {', '.join(both)} given twice (by name and in density=)")
+            params = {**density.model_dump(), **params}
+        try:
+            super().__init__(**params)
+        except pydantic.ValidationError as exc:
+            raise InputError("fit.gaussians: " + "; ".join(_problem(e) for e in exc.errors())) from None
+
+    @classmethod
+    def model_validate(cls, obj, **kwargs):
+        token = _ENGINE_VALIDATION.set(True)
+        try:
+            return super().model_validate(obj, **kwargs)
+        finally:
+            _ENGINE_VALIDATION.reset(token)
+
+    @property
+    def density(self) -> DensityConfig:
+        """The density-control fields (``densify`` / ``prune`` take this)."""
+        return DensityConfig(**{k: getattr(self, k) for k in DensityConfig.model_fields})
+
+
+def _problem(e: dict) -> str:
+    field = ".".join(str(x) for x in e["loc"]) or "params"
+    if e["type"] == "extra_forbidden":
+        return f"unknown param '{field}'"
+    msg = e["msg"].replace("Input should be", "must be")
+    return f"{field} {msg[:1].lower() + msg[1:]}, got {e.get('input')!r}"
 
 
 @dataclass
@@ -258,8 +318,10 @@ def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResu
 
 
 def _config_dict(cfg: FitConfig) -> dict:
-    d = asdict(cfg)
-    d["background"] = list(cfg.background)
+    """The config as history.json records it: fit fields, density fields nested under 'density'."""
+    density = set(DensityConfig.model_fields)
+    d = {k: v for k, v in cfg.model_dump().items() if k not in density}
+    d["density"] = {**cfg.density.model_dump(), "split_factor": cfg.split_factor}
     return d
 
 
