@@ -83,22 +83,22 @@ def _job(cfg) -> dict:
     return record
 
 
-def _after_run(result, run_dir: Path) -> None:
-    """Post-run hooks for outputs that want the run record (the HTML report gets timing + cache hits)."""
-    from .artifacts import Report
+HOOK_GROUP = "splatbridge.hooks"
 
-    for name in result.graph.outputs:
-        m = result.manifests.get(name)
-        if m is None or m.kind != Report.kind:
-            continue
+
+def _after_run(result, run_dir: Path) -> None:
+    """Post-run hooks (entry point group ``splatbridge.hooks``), each called as
+    ``hook(result=..., run_dir=..., **future)`` after a run (the report's run section is one). A hook that
+    fails to load or raises is reported on stderr, naming it; the other hooks still run."""
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group=HOOK_GROUP), key=lambda e: e.name):
         try:
-            from splatbridge.nodes.report import inject_run_section, run_section_html
-        except ImportError:
-            return
-        html_path = run_dir / "outputs" / name / "report.html"
-        if html_path.exists():
-            atomic.write_text(html_path, inject_run_section(html_path.read_text(), run_section_html(result.record())),
-                              fsync=False)
+            ep.load()(result=result, run_dir=run_dir)
+        except Exception as exc:  # a broken hook must not hide the run's outputs, nor pass unnoticed
+            dist = ep.dist.name if ep.dist else "?"
+            sys.stderr.write(f"warning: post-run hook '{ep.name}' ({ep.value}, from {dist}) failed: "
+                             f"{type(exc).__name__}: {exc}\n")
 
 
 def _console_events():

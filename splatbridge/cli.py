@@ -72,15 +72,6 @@ def _parser() -> argparse.ArgumentParser:
     for sp in (ci, cg, cv, csub.choices["ls"]):
         sp.add_argument("--cache-dir")
 
-    rc = sub.add_parser("recommend", help="recommend a conversion pipeline from the methods database")
-    rc.add_argument("--from", dest="source", choices=["cad", "mesh", "points", "images", "3dgs"])
-    rc.add_argument("--to", dest="target", choices=["3dgs", "mesh", "brep", "images"])
-    rc.add_argument("--goal", choices=["geometry", "appearance", "speed", "deformation", "printing"], default="geometry")
-    rc.add_argument("--compare", nargs=2, metavar=("A", "B"), help="compare two methods side by side")
-
-    dg = sub.add_parser("diagnose", help="measure the known failure modes of a 3DGS PLY or a mesh file")
-    dg.add_argument("file")
-    dg.add_argument("--reference", help="reference mesh (e.g. the CAD tessellation) for surface-distance checks")
     from importlib.metadata import entry_points
 
     for ep in entry_points(group="splatbridge.cli"):  # subcommands of installed methods; loaded only when run
@@ -304,24 +295,6 @@ def _dispatch(args, debug: bool) -> int:
         return 0
     if args.cmd == "cache":
         return _cmd_cache(args)
-    if args.cmd == "recommend":
-        from .registry import get_registry
-
-        get_registry()
-        from splatbridge.nodes.advise import compare, recommend  # methods database lives with the advise nodes
-
-        if args.compare:
-            print(compare(*args.compare))
-        else:
-            if not (args.source and args.target):
-                raise SplatbridgeError("recommend needs --from and --to (or --compare A B)")
-            print(recommend(args.source, args.target, args.goal))
-        return 0
-    if args.cmd == "diagnose":
-        from splatbridge.nodes.advise import diagnose_file
-
-        print(diagnose_file(args.file, args.reference))
-        return 0
     raise SplatbridgeError(f"unknown command {args.cmd}")
 
 

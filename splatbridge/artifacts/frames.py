@@ -1,6 +1,6 @@
 """Frames and camera conventions, in one place: world up-axis names, the OpenCV <-> OpenGL camera flip,
 rigid inverses and wxyz quaternion <-> rotation matrix (numpy; the torch and Warp versions are
-``splatbridge.nodes.render.reference.quat_to_rotmat`` and ``kernels._quat_to_mat``, tested against this).
+``quat_to_rotmat`` in nodes/render/reference.py and ``_quat_to_mat`` in nodes/render/kernels.py, tested against this).
 
 Conventions (docs/conventions.md): every artifact records its world frame (``z_up`` for CAD, ``y_up`` for
 glTF; both right-handed). ``Cameras.w2c`` is world->camera with OpenCV axes (x right, y down, z forward);

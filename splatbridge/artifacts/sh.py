@@ -2,8 +2,8 @@
 
 ``rgb = 0.5 + SH_C0 * f_dc`` (clamped at 0 by renderers); K = (degree + 1)² coefficients per channel,
 band-major (DC, then the 3 degree-1, 5 degree-2 and 7 degree-3 coefficients, INRIA order and signs).
-The numpy basis and SH rotation are in ``splatbridge.nodes.gaussians.sh``, the torch and Warp
-evaluations in ``splatbridge.nodes.render.reference`` / ``kernels``; all read their constants here.
+The numpy basis and SH rotation are in nodes/gaussians/sh.py, the torch and Warp
+evaluations in nodes/render/reference.py / kernels.py; all read their constants here.
 """
 
 from __future__ import annotations
