@@ -157,3 +157,38 @@ def test_report_page_in_chromium(report, tmp_path):
         assert not page.errors(), page.errors()
     finally:
         page.close()
+
+
+# rules whose proposed change the graph rejects today (reported to the diagnose owner); listed exactly, so a new
+# breakage fails and so does the fix (then drop the entry)
+KNOWN_BAD = {"nodes.surface.params.sdf_trunc_voxels=8": "extract.tsdf requires sdf_trunc_voxels < 8 (rule 'holes' says 5 -> 8)"}
+
+
+def test_every_rule_code_change_validates_against_the_bridge_graph():
+    """The Code Change of every diagnose rule, resolved for graphs/bridge.yaml, is a set of overrides the graph
+    accepts (known node, known param, valid value): a user can paste it."""
+    from omegaconf import OmegaConf
+
+    from splatbridge.errors import GraphError
+    from splatbridge.graph import find_graph, load_graph
+    from splatbridge.nodes.diagnose.rules import RULES
+    from splatbridge.nodes.report.html import resolve_code_changes
+    from splatbridge.registry import get_registry
+
+    path = find_graph("bridge")
+    g = load_graph(path, registry=get_registry())
+    ops: dict = {}
+    for n, bound in g.nodes.items():
+        ops.setdefault(bound.spec.op, []).append(n)
+    good, bad = [], {}
+    for rule in RULES.values():
+        page = f"### Code Change\n{code_change(rule.node_param)}</pre>"
+        text = resolve_code_changes(page, "bridge", ops).removesuffix("</pre>")
+        for ov in re.findall(r"(nodes\.[a-z_]+\.params\.[a-z_0-9]+=\S+)", text):
+            try:
+                load_graph(path, OmegaConf.to_container(OmegaConf.from_dotlist([ov])), registry=get_registry())
+                good.append(ov)
+            except GraphError as exc:
+                bad[ov] = str(exc)
+    assert len(good) >= 8
+    assert set(bad) == set(KNOWN_BAD), bad
