@@ -87,8 +87,15 @@ def _table_summary(name: str, rows: list[dict]) -> str:
             a = np.asarray(nums)
             a = a[np.isfinite(a)]
             if a.size and c not in ("face", "view", "primitive", "index"):
+                split = ""
+                held = [bool(r.get("held_out")) for r in rows if r.get(c) is not None]
+                if any(held) and not all(held):  # held-out and training views apart: the held-out are the test
+                    v = np.asarray(nums)
+                    h = np.asarray(held)
+                    split = (f"; held-out mean {_fmt(float(np.nanmean(v[h])))}, "
+                             f"training mean {_fmt(float(np.nanmean(v[~h])))}")
                 lines.append(f"<tr><td>{html.escape(c)}</td><td>mean {_fmt(float(a.mean()))}, min {_fmt(float(a.min()))}, "
-                             f"max {_fmt(float(a.max()))} ({a.size} values)</td></tr>")
+                             f"max {_fmt(float(a.max()))} ({a.size} values){split}</td></tr>")
             continue
         distinct = {}
         for v in vals:

@@ -192,3 +192,12 @@ def test_every_rule_code_change_validates_against_the_bridge_graph():
                 bad[ov] = str(exc)
     assert len(good) >= 8
     assert set(bad) == set(KNOWN_BAD), bad
+
+
+def test_long_view_tables_summarise_held_out_and_training_apart():
+    from splatbridge.nodes.report.html import _rows_table
+
+    rows = [{"view": i, "psnr": 20.0 if i % 4 == 0 else 30.0, "held_out": i % 4 == 0} for i in range(24)]
+    out = _rows_table("views", rows)
+    assert "held-out mean 20, training mean 30" in out and "<details" in out
+    assert out.count('class="held"') == 6
