@@ -239,6 +239,8 @@ class FuseFailed(Exception):
 # CPU time is the budget (the result must not depend on how busy the machine is); the wall-clock limit only
 # catches a child that stopped using CPU: this x the CPU budget + FUSE_WALL_SLACK_S (measured: load 16 on
 # 2 cores stretched one General Fuse 16x, 7.8 CPU s in 126 s)
+# default budget (fuse_cpu_budget_s = 30): the full-size bridge's General Fuse took 16 s wall at load 20
+# (~1-2 CPU s); the tiny bridge's 55 noisy faces (8-470 inliers each) did not finish in 57 CPU s
 FUSE_WALL_FACTOR = 40.0
 SEARCH_BUDGETS = 2.0  # the bisection fallback may spend this many per-fuse budgets (CPU) in all
 FUSE_WALL_SLACK_S = 60.0
@@ -584,7 +586,7 @@ def brep(
     support_distance: Annotated[float | None, Field(gt=0, description="a fragment point is supported within this distance of an inlier, scene units; None: 3× the median sample spacing")] = None,
     min_support: Annotated[float, Field(gt=0, lt=1, description="share of a fragment's area that must be supported to keep it")] = 0.5,
     tolerance: Annotated[float | None, Field(gt=0, description="fuse and sewing tolerance, scene units; None: 1e-4 of the bbox diagonal")] = None,
-    fuse_cpu_budget_s: Annotated[float | None, Field(gt=0, description="CPU seconds one OCP General Fuse may take (it runs in a forked process); over it counts as a failure, and the bisection fallback then has twice this in all, dropping the faces it could not fuse in time; None: unlimited, in-process")] = 60.0,
+    fuse_cpu_budget_s: Annotated[float | None, Field(gt=0, description="CPU seconds one OCP General Fuse may take (it runs in a forked process); over it counts as a failure, and the bisection fallback then has twice this in all, dropping the faces it could not fuse in time; None: unlimited, in-process")] = 30.0,
 ) -> BRep:
     """Build an analytic B-rep (one face per primitive region, edges from face/face intersections).
 
