@@ -4,7 +4,7 @@ forward / backward / optimiser, held-out PSNR/SSIM, peak memory, and the rasteri
     python benchmarks/fit.py            # 128x128, 24 train + 8 held-out views, ~20k Gaussians
     python benchmarks/fit.py --tiny     # seconds (CI smoke test)
     python benchmarks/fit.py --step     # one fit step (fwd + bwd + Adam), 30k Gaussians at 128²: today's
-                                        # rasteriser vs the pre-issue-19 one (benchmarks/legacy_raster.py),
+                                        # rasteriser vs the pre-issue-19 one (benchmarks/support/legacy_raster.py),
                                         # interleaved in one process; updates its section of fit.md
     python benchmarks/fit.py --surfel-table  # 3DGS vs 2DGS (fit.gaussians mode: surfel) on 3 CAD parts: held-out
                                              # PSNR and Chamfer of the TSDF mesh; updates its section of fit.md
@@ -156,7 +156,7 @@ def _write_section(path: Path, mark: str, text: str) -> None:
 
 def step_main(tiny: bool, out_path: Path, threads: int) -> int:
     """Old vs new fit step, interleaved (ABBA) in one process; medians and the old/new ratio."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
     import legacy_raster as legacy
     from splatbridge.nodes.render import autograd as A
 
@@ -183,7 +183,7 @@ def step_main(tiny: bool, out_path: Path, threads: int) -> int:
              f"Gearbox, {len(init)} Gaussians (seed initialisation), {P['size']}², SH degree 0, loss 0.8 L1 + 0.2 "
              f"D-SSIM, absgrad on, Adam; {threads} compositing threads, torch 1 thread (as in the fit). "
              f"{P['reps']} steps each, interleaved ABBA in one process after {P['warm']} warm-up steps; "
-             f"legacy = `nodes/render` at {legacy.LEGACY_COMMIT} (benchmarks/legacy_raster.py). Load average "
+             f"legacy = `nodes/render` at {legacy.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py). Load average "
              f"{load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: **the machine was shared** with other engineers, "
              "so wall times are inflated and the ratios and CPU times are the figures to read.", "",
              "| path | fwd (ms) | bwd (ms) | Adam (ms) | fwd+bwd+Adam wall (ms) | CPU per step, all threads (ms) |",

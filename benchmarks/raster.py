@@ -417,9 +417,9 @@ def time_numpy_limit(pairs, reps, threads=2):
 
 
 def versus_legacy(n, res, reps, out_path):
-    """Today's rasteriser vs the pre-issue-19 one (benchmarks/legacy_raster.py), forward and backward,
+    """Today's rasteriser vs the pre-issue-19 one (benchmarks/support/legacy_raster.py), forward and backward,
     2 threads, interleaved in one process; useful pairs per second vs the numpy element-wise limit."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
     import legacy_raster
 
     old = legacy_raster.load()

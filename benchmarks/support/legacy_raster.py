@@ -1,5 +1,6 @@
 """The rasteriser as it was before issue 19 (commit LEGACY_COMMIT), importable beside today's, for old-vs-new
 ratios measured in one process (benchmarks/fit.py --step, benchmarks/raster.py --versus-legacy).
+It lives in benchmarks/support/ so the benchmark smoke test (every benchmarks/*.py) does not take it for one.
 
 The four files of the kernel family are read from git (``git show``) into a temporary package, so nothing
 is copied into the tree; its Warp module compiles once (~2 s) under its own name and cache entry.
@@ -15,7 +16,7 @@ from pathlib import Path
 
 LEGACY_COMMIT = "bae8599"  # 3σ tile cut, dynamic backward schedule, per-call Warp views (issue 19 baseline)
 FILES = ("kernels.py", "autograd.py", "reference.py", "surfel_kernels.py")
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _CACHE: dict[str, object] = {}
 
 
