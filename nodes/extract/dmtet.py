@@ -30,6 +30,8 @@ from .viewfield import ViewOpacityField
 from .views import check_gaussians, mesh_from, render_maps, scene_box
 
 BAND_CELLS = 3.0  # tets with a vertex within this many cells of the initial surface are optimised
+# lr 0.03 cells and sdf_reg 0.1: on a sphere started 0.7 cells too small (tests) the mean level-set error
+# fell 0.07 -> 0.003 with genus 0; lr 0.05 / sdf_reg 0.02 left folds (genus 2), sdf_reg 0.5 over-smoothed.
 MAX_DEFORM = 0.45  # a vertex moves at most this fraction of a cell per axis (tets stay valid)
 
 
@@ -53,7 +55,7 @@ def _tet_edges(tets: np.ndarray) -> np.ndarray:
 
 
 def optimise(points: np.ndarray, tets: np.ndarray, sdf0: np.ndarray, targets: np.ndarray, *, cell: float,
-             iterations: int, lr: float = 0.1, sdf_reg: float = 0.02, n_samples: int = 20000, seed: int = 0,
+             iterations: int, lr: float = 0.03, sdf_reg: float = 0.1, n_samples: int = 20000, seed: int = 0,
              ) -> DMTetResult:
     """Fit SDF + deformation on a tet grid so the marched surface matches ``targets`` (M, 3) points.
 
@@ -82,9 +84,10 @@ def optimise(points: np.ndarray, tets: np.ndarray, sdf0: np.ndarray, targets: np
     m2 = [torch.zeros_like(q) for q in params]  # seconds of start-up for a few lines of arithmetic)
     b1, b2, eps = 0.9, 0.999, 1e-8
     losses = []
+    rest = P0.numpy().astype(np.float64)  # faces are wound on the undeformed grid, where every tet is valid
     for it in range(iterations):
         pos = P0 + MAX_DEFORM * torch.tanh(deform)
-        V, F = marching_tets_torch(pos, tets, sdf)
+        V, F = marching_tets_torch(pos, tets, sdf, orient_points=rest)
         if len(F) == 0:
             raise NodeError(f"extract.dmtet: the surface vanished at iteration {it} (lower lr or sdf_reg)")
         Ft = torch.from_numpy(F)
@@ -120,7 +123,7 @@ def optimise(points: np.ndarray, tets: np.ndarray, sdf0: np.ndarray, targets: np
     with torch.no_grad():
         pos = (P0 + MAX_DEFORM * torch.tanh(deform)).numpy().astype(np.float64)
         s = sdf.numpy().astype(np.float64)
-    V, F = marching_tets(pos, tets, s)
+    V, F = marching_tets(pos, tets, s, orient_points=rest)
     return DMTetResult(V * cell + c, F, losses)
 
 
@@ -131,8 +134,8 @@ def dmtet(
     *,
     resolution: Annotated[int, Field(ge=8, le=256, description="grid cells along the longest scene-box side")] = 96,
     iterations: Annotated[int, Field(ge=0, le=5000, description="Adam steps (0 = march the initial SDF)")] = 100,
-    lr: Annotated[float, Field(gt=0, le=1, description="Adam step, in grid cells")] = 0.05,
-    sdf_reg: Annotated[float, Field(ge=0, description="weight of the SDF sign-change regulariser (nvdiffrec)")] = 0.02,
+    lr: Annotated[float, Field(gt=0, le=1, description="Adam step, in grid cells")] = 0.03,
+    sdf_reg: Annotated[float, Field(ge=0, description="weight of the SDF sign-change regulariser (nvdiffrec)")] = 0.1,
     n_samples: Annotated[int, Field(ge=100, le=1_000_000, description="surface samples per step (each side of the Chamfer)")] = 20000,
     max_targets: Annotated[int, Field(ge=100, description="back-projected depth points kept as the target")] = 300_000,
     level: Annotated[float, Field(gt=0, lt=1, description="opacity level of the initial surface")] = 0.5,

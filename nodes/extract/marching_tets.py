@@ -145,11 +145,12 @@ def bisect_crossings(points: np.ndarray, values: np.ndarray, edges: np.ndarray, 
 
 
 def marching_tets(points: np.ndarray, tets: np.ndarray, values: np.ndarray, *, field=None,
-                  n_bisect: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                  n_bisect: int = 0, orient_points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Surface (V, F) of ``values < 0`` over a tet mesh; crossings linear, or bisected on ``field``.
 
     points : (P, 3) float; tets : (T, 4) int; values : (P,) float (< 0 inside). Returns (V, 3) float64,
-    (F, 3) int64 oriented outward; vertices are not shared between crossing edges.
+    (F, 3) int64 oriented outward; one vertex per crossing edge. orient_points : (P, 3) positions of the
+    same vertices in which every tet is valid (a deformed grid's rest positions), used only to wind the faces.
     """
     points = np.asarray(points, np.float64)
     values = np.asarray(values, np.float64)
@@ -161,13 +162,17 @@ def marching_tets(points: np.ndarray, tets: np.ndarray, values: np.ndarray, *, f
         V = bisect_crossings(points, values, topo.edges, field, n_bisect)
     else:
         V = linear_crossings(points, values, topo.edges)
+    if orient_points is not None:
+        op = np.asarray(orient_points, np.float64)
+        return V, orient(linear_crossings(op, values, topo.edges), topo, op, inside, tets)
     return V, orient(V, topo, points, inside, tets)
 
 
-def marching_tets_torch(points, tets: np.ndarray, sdf):
+def marching_tets_torch(points, tets: np.ndarray, sdf, orient_points: np.ndarray | None = None):
     """Differentiable marching tets: (V (E, 3) torch, F (F, 3) int64 numpy) from torch ``points`` (P, 3)
     and ``sdf`` (P,) (< 0 inside). The topology is discrete (from the signs); each vertex is the linear
-    zero crossing ``(p_a s_b - p_b s_a) / (s_b - s_a)``, so gradients flow to points and sdf."""
+    zero crossing ``(p_a s_b - p_b s_a) / (s_b - s_a)``, so gradients flow to points and sdf. Faces are
+    wound on ``orient_points`` (rest positions, every tet valid) when given, else on ``points``."""
     import torch
 
     with torch.no_grad():
@@ -179,8 +184,10 @@ def marching_tets_torch(points, tets: np.ndarray, sdf):
     eb = torch.from_numpy(topo.edges[:, 1])
     sa, sb = sdf[ea][:, None], sdf[eb][:, None]
     V = (points[ea] * sb - points[eb] * sa) / (sb - sa)
-    F = orient(V.detach().cpu().numpy().astype(np.float64), topo, points.detach().cpu().numpy().astype(np.float64),
-               inside, tets)
+    s64 = sdf.detach().cpu().numpy().astype(np.float64)
+    ref = (np.asarray(orient_points, np.float64) if orient_points is not None
+           else points.detach().cpu().numpy().astype(np.float64))
+    F = orient(linear_crossings(ref, s64, topo.edges), topo, ref, inside, tets)
     return V, F
 
 

@@ -68,7 +68,7 @@ def test_dmtet_optimisation_recovers_a_sphere():
     res = optimise(P, T, start, targets, cell=h, iterations=40, n_samples=8000)
     err0, err = np.abs(sdf(before.V)).mean(), np.abs(sdf(res.V)).mean()
     assert err0 > 0.06 and err < 0.2 * err0, (err0, err)
-    assert np.percentile(np.abs(sdf(res.V)), 90) < 4 * LEVEL_TOL * DIAG
+    assert np.percentile(np.abs(sdf(res.V)), 90) < 2 * LEVEL_TOL * DIAG
     V, F = keep_largest(res.V, res.F, 1)  # what the node does (keep_components); a floater may remain beside it
     t = topology(V, F)
-    assert t["watertight"] and t["winding_consistent"] and t["genus"] == 0 and len(F) > 0.9 * len(res.F)
+    assert t["watertight"] and t["winding_consistent"] and t["genus"] == 0 and len(F) == len(res.F)
