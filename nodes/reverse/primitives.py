@@ -78,16 +78,31 @@ def sample_stats(P: np.ndarray, normals: np.ndarray | None = None) -> dict:
     nn = d[:, 1] if k > 1 else np.zeros(len(Q))
     # leave-one-out: the query point's distance to the plane of its neighbours (without itself); a plane
     # fitted through the point would absorb part of its noise and halve the estimate
+    # and a quadric height field over that plane, so the surface's own curvature is not counted as noise
+    # (with normals: only neighbours whose normal agrees with the query's, so the far side of a thin wall
+    # and the faces across an edge stay out)
     Y = P[nb[:, 1:]]
-    c = Y.mean(1)
-    X = Y - c[:, None]
-    nrm = np.linalg.eigh(np.einsum("nki,nkj->nij", X, X))[1][:, :, 0]
-    resid = np.abs(((Q - c) * nrm).sum(1))
+    wt = np.ones(Y.shape[:2])
+    if normals is not None:
+        wt = ((normals[nb[:, 1:]] * normals[::max(1, len(P) // _NOISE_QUERIES)][:, None]).sum(-1) > 0.8).astype(float)
+    wsum = np.maximum(wt.sum(1), 1.0)
+    c = (Y * wt[..., None]).sum(1) / wsum[:, None]
+    X = (Y - c[:, None]) * wt[..., None]
+    frame = np.linalg.eigh(np.einsum("nki,nkj->nij", X, X))[1]  # columns: normal, then tangents
+    L = np.einsum("nki,nij->nkj", Y - c[:, None], frame)  # local coordinates (h, u, v)
+    h, u, v = L[..., 0], L[..., 1], L[..., 2]
+    A = np.stack([u * u, u * v, v * v, u, v, np.ones_like(u)], -1) * wt[..., None]
+    AtA = np.einsum("nki,nkj->nij", A, A) + 1e-9 * np.eye(6) * (np.abs(A).max() ** 2 + 1e-300)
+    coef = np.linalg.solve(AtA, np.einsum("nki,nk->ni", A, h * wt)[..., None])[..., 0]
+    q = np.einsum("ni,nij->nj", Q - c, frame)
+    a = np.stack([q[:, 1] ** 2, q[:, 1] * q[:, 2], q[:, 2] ** 2, q[:, 1], q[:, 2], np.ones(len(q))], -1)
+    resid = np.abs(q[:, 0] - (a * coef).sum(1))[wsum >= 12]  # enough agreeing neighbours for a quadric
+    resid = resid if len(resid) else np.zeros(1)
     out = {"spacing": float(np.median(nn)), "spacing_p90": float(np.percentile(nn, 90)),
-           "noise": float(1.4826 * np.median(resid) / np.sqrt(1 + 1 / max(k - 1, 1)))}
+           "noise": float(1.4826 * np.median(resid) / np.sqrt(1 + 6 / max(k - 1, 1)))}
     if normals is not None:
         Nq = normals[nb]
-        c = np.abs(np.einsum("nkj,nj->nk", Nq[:, 1:], normals[::max(1, len(P) // _NOISE_QUERIES)]))
+        c = np.abs(np.einsum("nkj,nj->nk", Nq[:, 1:_NORMAL_K + 1], normals[::max(1, len(P) // _NOISE_QUERIES)]))
         out["normal_noise_deg"] = float(np.degrees(np.median(np.arccos(np.clip(np.median(c, 1), 0, 1)))))
     return out
 
