@@ -300,6 +300,12 @@ def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
                 import faulthandler
 
                 faulthandler.disable()  # a crash is reported by the parent, not as a dump of every module
+                try:  # die with the parent (Ctrl-C, a killed worker): PR_SET_PDEATHSIG = 1
+                    import ctypes
+
+                    ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))
+                except (OSError, AttributeError):
+                    pass
                 lim = max(1, int(math.ceil(cpu_budget_s)))
                 resource.setrlimit(resource.RLIMIT_CPU, (lim, lim + 5))
                 try:
