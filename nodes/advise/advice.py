@@ -115,97 +115,105 @@ _REVERSE = [Step("reverse.prefilter", "statistical outlier removal so RANSAC see
 
 
 def _route(source: str, target: str, goal: str) -> Route:
+    """The steps, methods, checks and graph for one conversion (target: 3dgs, mesh, brep or images)."""
+    return {"3dgs": _route_to_3dgs, "mesh": _route_to_mesh, "brep": _route_to_brep}.get(target, _route_to_images)(
+        source, goal)
+
+
+def _route_to_3dgs(source: str, goal: str) -> Route:
     mesh_src = source in ("cad", "mesh")
-    if target == "3dgs":
-        if source == "3dgs":
-            return Route(_load(source) + [Step("diagnose.gaussians", "measure floaters, thickness, SH overfitting"),
-                                          _fit(goal)], ["3DGS", "2DGS"], ["floaters", "thickness", "sh_overfit"], None,
-                         "Already 3DGS: diagnose, then refit with the fixes the diagnosis names.")
-        if source == "images":
-            return Route(_load(source) + [_fit(goal), Step("render.gaussians", "check renders against held-out views")],
-                         ["2DGS" if goal in ("geometry", "printing") else "3DGS", "3DGS"],
-                         ["coverage", "floaters", "off_surface", "thickness", "sh_overfit"], None,
-                         "No shipped graph starts from photos: use mesh_to_gaussians with its gt node replaced by your images.")
-        pre = _load(source) if source != "points" else _load(source)
-        if goal == "speed":
-            return Route(pre + ([_sample(goal)] if mesh_src else []) + [_INIT,
-                         Step("gaussians.save_ply", "viewer-safe INRIA PLY")],
-                         ["Mesh2Splat", "3DGS"], ["faceting", "thickness"] if source == "cad" else ["thickness"],
-                         "mesh_to_gaussians", "Mesh2Splat-style: no optimisation; run mesh_to_gaussians up to its init node.")
-        if goal == "deformation":
-            steps = pre + [Step("gaussians.from_mesh_faces", "Gaussians on the faces they will follow"),
-                           Step("gaussians.bind_to_mesh", "face id + barycentrics + normal offset per Gaussian (MaGS)"),
-                           Step("gaussians.follow_mesh", "re-pose the Gaussians when the mesh deforms"),
-                           Step("render.gaussians", "render with mesh occlusion (UniMGS-style single pass)")]
-            return Route(steps, ["MaGS", "UniMGS", "MeshGS"], ["off_surface", "thickness"], "robot_arm_deform")
-        steps = pre + ([_sample(goal)] if mesh_src else []) + [_INIT, _ORBIT, _GT, _fit(goal),
-                                                              Step("render.gaussians", "renders to score"),
-                                                              Step("evaluate.images", "PSNR/SSIM against the targets")]
-        methods = ["2DGS", "Mesh2Splat"] if goal in ("geometry", "printing") else ["3DGS", "Mesh2Splat"]
-        note = ("3D printing needs a mesh, not Gaussians: use --to mesh; this is the geometry-first 3DGS route."
-                if goal == "printing" else "")
-        checks = ["off_surface", "thickness", "floaters", "sh_overfit", "coverage"] + (["faceting"] if source == "cad" else [])
-        graph = "cad_to_gaussians_parts" if source == "cad" else "mesh_to_gaussians"
-        return Route(steps, methods, checks, graph, note)
+    if source == "3dgs":
+        return Route(_load(source) + [Step("diagnose.gaussians", "measure floaters, thickness, SH overfitting"),
+                                      _fit(goal)], ["3DGS", "2DGS"], ["floaters", "thickness", "sh_overfit"], None,
+                     "Already 3DGS: diagnose, then refit with the fixes the diagnosis names.")
+    if source == "images":
+        return Route(_load(source) + [_fit(goal), Step("render.gaussians", "check renders against held-out views")],
+                     ["2DGS" if goal in ("geometry", "printing") else "3DGS", "3DGS"],
+                     ["coverage", "floaters", "off_surface", "thickness", "sh_overfit"], None,
+                     "No shipped graph starts from photos: use mesh_to_gaussians with its gt node replaced by your images.")
+    pre = _load(source) if source != "points" else _load(source)
+    if goal == "speed":
+        return Route(pre + ([_sample(goal)] if mesh_src else []) + [_INIT,
+                     Step("gaussians.save_ply", "viewer-safe INRIA PLY")],
+                     ["Mesh2Splat", "3DGS"], ["faceting", "thickness"] if source == "cad" else ["thickness"],
+                     "mesh_to_gaussians", "Mesh2Splat-style: no optimisation; run mesh_to_gaussians up to its init node.")
+    if goal == "deformation":
+        steps = pre + [Step("gaussians.from_mesh_faces", "Gaussians on the faces they will follow"),
+                       Step("gaussians.bind_to_mesh", "face id + barycentrics + normal offset per Gaussian (MaGS)"),
+                       Step("gaussians.follow_mesh", "re-pose the Gaussians when the mesh deforms"),
+                       Step("render.gaussians", "render with mesh occlusion (UniMGS-style single pass)")]
+        return Route(steps, ["MaGS", "UniMGS", "MeshGS"], ["off_surface", "thickness"], "robot_arm_deform")
+    steps = pre + ([_sample(goal)] if mesh_src else []) + [_INIT, _ORBIT, _GT, _fit(goal),
+                                                          Step("render.gaussians", "renders to score"),
+                                                          Step("evaluate.images", "PSNR/SSIM against the targets")]
+    methods = ["2DGS", "Mesh2Splat"] if goal in ("geometry", "printing") else ["3DGS", "Mesh2Splat"]
+    note = ("3D printing needs a mesh, not Gaussians: use --to mesh; this is the geometry-first 3DGS route."
+            if goal == "printing" else "")
+    checks = ["off_surface", "thickness", "floaters", "sh_overfit", "coverage"] + (["faceting"] if source == "cad" else [])
+    graph = "cad_to_gaussians_parts" if source == "cad" else "mesh_to_gaussians"
+    return Route(steps, methods, checks, graph, note)
 
-    if target == "mesh":
-        if source == "cad":
-            steps = _load(source) + [Step("diagnose.faceting", "check facet angles against the analytic CAD normals")]
-            if goal == "printing":
-                steps += [Step("diagnose.mesh", "holes / non-manifold / fragments must be zero"),
-                          Step("mesh.export_glb", "export with part names; re-read and check the labels")]
-            return Route(steps, [], ["faceting", "holes", "non_manifold"], None,
-                         "Tessellation is exact up to its tolerance; no graph needed beyond the first nodes of "
-                         "mesh_to_gaussians.")
-        if source == "mesh":
-            steps = _load(source) + [Step("diagnose.mesh", "measure holes, non-manifold edges, fragments"),
-                                     Step("repair.remove_small_components", "drop floating fragments",
-                                          {"min_area_fraction": "0.01"}),
-                                     Step("repair.remove_non_manifold", "split / drop faces at non-manifold edges"),
-                                     Step("repair.close_holes", "fill boundary loops", {"max_hole_edges": "1000"})]
-            if goal == "printing":
-                steps.append(Step("repair.watertight", "guarantee a closed manifold for slicing", {"method": "auto"}))
-            return Route(steps, [], ["holes", "non_manifold", "mesh_fragments"], None)
-        if source == "points":
-            if goal in ("speed", "appearance"):
-                return Route(_load(source) + [Step("extract.ball_pivoting", "interpolates the samples, keeps sharp edges",
-                                                   {"radius": "None = from the sample spacing"})],
-                             ["Ball-Pivoting", "Poisson"], ["holes", "non_manifold"], None)
-            return Route(_load(source) + [Step("extract.poisson", "watertight surface from the oriented points",
-                                               {"source": "centers", "depth": "10", "trim_quantile": "0.1"}),
-                                          Step("repair.close_holes", "close leftovers")],
-                         ["Poisson", "Ball-Pivoting"], ["holes", "non_manifold", "mesh_fragments"], None)
-        if source == "images":
-            return Route(_load(source) + [_fit("geometry")] + _to_mesh(goal),
-                         ["2DGS", "TSDF-3DGS", "NeuS2", "2D-SuGaR"], ["coverage", "holes", "mesh_fragments", "non_manifold"],
-                         "gaussians_to_mesh", "Fit first (fit.gaussians with surfels), then run gaussians_to_mesh.")
-        methods = {"speed": ["Marching Gaussians", "TSDF-3DGS"], "printing": ["SuGaR", "Poisson-3DGS"]}.get(
-            goal, ["TSDF-3DGS", "2DGS", "SuGaR"])
-        steps = _load(source) + [Step("diagnose.gaussians", "prune floaters / flatten thick Gaussians before extraction")] + _to_mesh(goal)
-        if goal == "deformation":
-            steps += [Step("gaussians.bind_to_mesh", "bind the Gaussians to the extracted mesh to deform both")]
-        return Route(steps, methods, ["floaters", "thickness", "holes", "mesh_fragments", "non_manifold"], "gaussians_to_mesh")
 
-    if target == "brep":
-        if source == "cad":
-            return Route(_load(source)[:1] + [Step("cad.save_step", "the CadModel already is a B-rep; re-export, "
-                                                   "re-read and check the part names")], [], [], None,
-                         "No conversion needed.")
-        pre: list[Step] = _load(source)
-        if source == "3dgs":
-            pre += _to_mesh("geometry")
-        elif source == "images":
-            pre += [_fit("geometry")] + _to_mesh("geometry")
-        elif source == "points":
-            pre += [Step("extract.poisson", "a mesh to sample from", {"source": "centers", "depth": "10"})]
-        pre += [Step("reverse.mesh_samples", "dense samples with normals and face ids for fitting", {"n": "60000"})]
-        methods = ["RANSAC", "BrepGaussian"] if source == "images" else ["RANSAC"]
-        return Route(pre + _REVERSE, methods, ["non_manifold", "holes", "faceting"] if source == "mesh" else
-                     ["floaters", "non_manifold", "holes"], "cad_reverse",
-                     "BrepGaussian (images -> B-rep directly) is not implemented; this chains a mesh and RANSAC."
-                     if source == "images" else "")
+def _route_to_mesh(source: str, goal: str) -> Route:
+    if source == "cad":
+        steps = _load(source) + [Step("diagnose.faceting", "check facet angles against the analytic CAD normals")]
+        if goal == "printing":
+            steps += [Step("diagnose.mesh", "holes / non-manifold / fragments must be zero"),
+                      Step("mesh.export_glb", "export with part names; re-read and check the labels")]
+        return Route(steps, [], ["faceting", "holes", "non_manifold"], None,
+                     "Tessellation is exact up to its tolerance; no graph needed beyond the first nodes of "
+                     "mesh_to_gaussians.")
+    if source == "mesh":
+        steps = _load(source) + [Step("diagnose.mesh", "measure holes, non-manifold edges, fragments"),
+                                 Step("repair.remove_small_components", "drop floating fragments",
+                                      {"min_area_fraction": "0.01"}),
+                                 Step("repair.remove_non_manifold", "split / drop faces at non-manifold edges"),
+                                 Step("repair.close_holes", "fill boundary loops", {"max_hole_edges": "1000"})]
+        if goal == "printing":
+            steps.append(Step("repair.watertight", "guarantee a closed manifold for slicing", {"method": "auto"}))
+        return Route(steps, [], ["holes", "non_manifold", "mesh_fragments"], None)
+    if source == "points":
+        if goal in ("speed", "appearance"):
+            return Route(_load(source) + [Step("extract.ball_pivoting", "interpolates the samples, keeps sharp edges",
+                                               {"radius": "None = from the sample spacing"})],
+                         ["Ball-Pivoting", "Poisson"], ["holes", "non_manifold"], None)
+        return Route(_load(source) + [Step("extract.poisson", "watertight surface from the oriented points",
+                                           {"source": "centers", "depth": "10", "trim_quantile": "0.1"}),
+                                      Step("repair.close_holes", "close leftovers")],
+                     ["Poisson", "Ball-Pivoting"], ["holes", "non_manifold", "mesh_fragments"], None)
+    if source == "images":
+        return Route(_load(source) + [_fit("geometry")] + _to_mesh(goal),
+                     ["2DGS", "TSDF-3DGS", "NeuS2", "2D-SuGaR"], ["coverage", "holes", "mesh_fragments", "non_manifold"],
+                     "gaussians_to_mesh", "Fit first (fit.gaussians with surfels), then run gaussians_to_mesh.")
+    methods = {"speed": ["Marching Gaussians", "TSDF-3DGS"], "printing": ["SuGaR", "Poisson-3DGS"]}.get(
+        goal, ["TSDF-3DGS", "2DGS", "SuGaR"])
+    steps = _load(source) + [Step("diagnose.gaussians", "prune floaters / flatten thick Gaussians before extraction")] + _to_mesh(goal)
+    if goal == "deformation":
+        steps += [Step("gaussians.bind_to_mesh", "bind the Gaussians to the extracted mesh to deform both")]
+    return Route(steps, methods, ["floaters", "thickness", "holes", "mesh_fragments", "non_manifold"], "gaussians_to_mesh")
 
-    # target == images
+
+def _route_to_brep(source: str, goal: str) -> Route:
+    if source == "cad":
+        return Route(_load(source)[:1] + [Step("cad.save_step", "the CadModel already is a B-rep; re-export, "
+                                               "re-read and check the part names")], [], [], None,
+                     "No conversion needed.")
+    pre: list[Step] = _load(source)
+    if source == "3dgs":
+        pre += _to_mesh("geometry")
+    elif source == "images":
+        pre += [_fit("geometry")] + _to_mesh("geometry")
+    elif source == "points":
+        pre += [Step("extract.poisson", "a mesh to sample from", {"source": "centers", "depth": "10"})]
+    pre += [Step("reverse.mesh_samples", "dense samples with normals and face ids for fitting", {"n": "60000"})]
+    methods = ["RANSAC", "BrepGaussian"] if source == "images" else ["RANSAC"]
+    return Route(pre + _REVERSE, methods, ["non_manifold", "holes", "faceting"] if source == "mesh" else
+                 ["floaters", "non_manifold", "holes"], "cad_reverse",
+                 "BrepGaussian (images -> B-rep directly) is not implemented; this chains a mesh and RANSAC."
+                 if source == "images" else "")
+
+
+def _route_to_images(source: str, goal: str) -> Route:
     if source in ("cad", "mesh"):
         steps = _load(source) + [_ORBIT, _GT, Step("render.save_images", "PNG + transforms.json, NeRF-synthetic layout")]
         return Route(steps, [], ["coverage"], None, "Ground-truth renders; these are also the targets for --to 3dgs.")

@@ -85,6 +85,44 @@ def _trsf_matrix(loc) -> np.ndarray:
     return np.array([[t.Value(i, j) for j in range(1, 5)] for i in range(1, 4)])
 
 
+def _weld(P: np.ndarray, N: np.ndarray, T: np.ndarray, TF: np.ndarray, link_keys: list, link_nodes: list):
+    """Weld the per-face triangulations of one part: returns (V, VN, F, TF) with degenerate faces dropped."""
+    # weld: nodes at the same place of the same edge polygon are one vertex; so are exact copies of a
+    # point (degenerate edges: cone apex, sphere poles)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    ia, ib = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    if link_keys:
+        keys, nodes = np.concatenate(link_keys), np.concatenate(link_nodes)
+        _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+        ia.append(nodes)
+        ib.append(nodes[first][inv.reshape(-1)])
+    diag = float(np.linalg.norm(P.max(0) - P.min(0))) or 1.0
+    pairs = cKDTree(P).query_pairs(_WELD_EPS * diag, output_type="ndarray")
+    if len(pairs):
+        ia.append(pairs[:, 0].astype(np.int64))
+        ib.append(pairs[:, 1].astype(np.int64))
+    ia, ib = np.concatenate(ia), np.concatenate(ib)
+    graph = coo_matrix((np.ones(len(ia)), (ia, ib)), shape=(len(P), len(P)))
+    _, labels = connected_components(graph, directed=False)
+    # number welded vertices in order of first appearance (deterministic)
+    _, first_idx, inv = np.unique(labels, return_index=True, return_inverse=True)
+    order = np.argsort(first_idx, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    inv = rank[inv.reshape(-1)]
+    V = P[first_idx[order]]
+    VN = np.zeros_like(V)
+    np.add.at(VN, inv, N)
+    VN /= np.maximum(np.linalg.norm(VN, axis=1, keepdims=True), 1e-300)
+    F = inv[T]
+    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])
+    F, TF = F[keep], TF[keep]
+    return V, VN, F, TF
+
+
 def _mesh_part(shape, tolerance: float, angular_tolerance: float, where: str, memo: list | None = None):
     """Mesh one part. Returns (vertices (V,3), faces (F,3), normals (V,3), face_local_id (F,), local faces,
     their exact areas, location). ``memo`` reuses the local-frame mesh of an equal B-rep (planets, fingers)."""
@@ -153,39 +191,7 @@ def _mesh_part(shape, tolerance: float, angular_tolerance: float, where: str, me
     N = np.concatenate(nrm)
     T = np.concatenate(tris)
     TF = np.concatenate(tri_face)
-    # weld: nodes at the same place of the same edge polygon are one vertex; so are exact copies of a
-    # point (degenerate edges: cone apex, sphere poles)
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    ia, ib = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
-    if link_keys:
-        keys, nodes = np.concatenate(link_keys), np.concatenate(link_nodes)
-        _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
-        ia.append(nodes)
-        ib.append(nodes[first][inv.reshape(-1)])
-    diag = float(np.linalg.norm(P.max(0) - P.min(0))) or 1.0
-    pairs = cKDTree(P).query_pairs(_WELD_EPS * diag, output_type="ndarray")
-    if len(pairs):
-        ia.append(pairs[:, 0].astype(np.int64))
-        ib.append(pairs[:, 1].astype(np.int64))
-    ia, ib = np.concatenate(ia), np.concatenate(ib)
-    graph = coo_matrix((np.ones(len(ia)), (ia, ib)), shape=(len(P), len(P)))
-    _, labels = connected_components(graph, directed=False)
-    # number welded vertices in order of first appearance (deterministic)
-    _, first_idx, inv = np.unique(labels, return_index=True, return_inverse=True)
-    order = np.argsort(first_idx, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    inv = rank[inv.reshape(-1)]
-    V = P[first_idx[order]]
-    VN = np.zeros_like(V)
-    np.add.at(VN, inv, N)
-    VN /= np.maximum(np.linalg.norm(VN, axis=1, keepdims=True), 1e-300)
-    F = inv[T]
-    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])
-    F, TF = F[keep], TF[keep]
+    V, VN, F, TF = _weld(P, N, T, TF, link_keys, link_nodes)
     areas = [_face_area(f) for f in face_list]  # placement-invariant: computed once per B-rep
     if memo is not None:
         memo.append((local, (V, F, VN, TF, face_list, areas)))

@@ -200,6 +200,50 @@ def fit_gaussians(gaussians: Gaussians, cameras: Cameras, target: RenderSet, mes
     return _fit(gaussians, cameras, target, mesh, cfg, rasterize or _warp_rasterize)
 
 
+def _loss(out: dict, image: torch.Tensor, w2c: torch.Tensor, intr: torch.Tensor, step: int, model: SplatModel,
+          attract: MeshDistance | None, extent: float, cfg: FitConfig) -> torch.Tensor:
+    """L1 + D-SSIM against ``image`` plus the regularisers ``cfg`` turns on at ``step``."""
+    pred = out["rgb"]
+    loss = losses.photometric_loss(pred, image, cfg.lambda_dssim)
+    if attract is not None:
+        loss = loss + cfg.mesh_attraction * attract.loss(model.params["means"])
+    if cfg.flatness > 0:
+        loss = loss + cfg.flatness * losses.flatness(model.params["log_scales"], extent)
+    if cfg.opacity_entropy > 0:
+        loss = loss + cfg.opacity_entropy * losses.opacity_entropy(model.params["logit_opacities"])
+    if cfg.depth_normal > 0 and step >= cfg.depth_normal_from:
+        loss = loss + cfg.depth_normal * losses.depth_normal_consistency(
+            out["depth"], out["normal"], out["alpha"], w2c, intr)
+    if cfg.distortion > 0 and step >= cfg.distortion_from:  # 2DGS: Σ_{i>j} wᵢwⱼ(zᵢ−zⱼ)², scale-free
+        loss = loss + cfg.distortion * out["distortion"].mean() / (extent * extent)
+    return loss
+
+
+def _after_step(model: SplatModel, radii: torch.Tensor, extent: float, cfg: FitConfig) -> None:
+    """After an optimiser step: cap the smallest scale (max_normal_scale), count visibility and radii
+    for density control."""
+    with torch.no_grad():
+        if cfg.max_normal_scale > 0:
+            ls = model.params["log_scales"]
+            cap = math.log(cfg.max_normal_scale * extent)
+            i_min = ls.argmin(dim=1, keepdim=True)
+            ls.scatter_(1, i_min, ls.gather(1, i_min).clamp_max(cap))
+        model.vis_count += (radii > 0).to(torch.int32)
+        model.max_radii = torch.maximum(model.max_radii, radii.to(torch.int32))
+
+
+def _density_step(model: SplatModel, step: int, extent: float, W: int, H: int, gen: torch.Generator,
+                  hist: dict, cfg: FitConfig) -> None:
+    """Clone / split / prune (density.py), recorded in the history; its time counts as optimiser time."""
+    t4 = time.perf_counter()
+    ev = densify(model, cfg.density, extent, W, H, gen)
+    ev["pruned"] = prune(model, cfg.density, extent)
+    ev.update(step=step, count=len(model))
+    hist["density"].append(ev)
+    model.reset_stats()
+    hist["time_optimizer"][-1] += time.perf_counter() - t4
+
+
 def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResult:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -257,32 +301,13 @@ def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResu
         t0 = time.perf_counter()
         out = render(view, degree, accum=model.grad_accum if densifying else None)
         pred = out["rgb"]
-        loss = losses.photometric_loss(pred, images[view], cfg.lambda_dssim)
-        if attract is not None:
-            loss = loss + cfg.mesh_attraction * attract.loss(model.params["means"])
-        if cfg.flatness > 0:
-            loss = loss + cfg.flatness * losses.flatness(model.params["log_scales"], extent)
-        if cfg.opacity_entropy > 0:
-            loss = loss + cfg.opacity_entropy * losses.opacity_entropy(model.params["logit_opacities"])
-        if cfg.depth_normal > 0 and step >= cfg.depth_normal_from:
-            loss = loss + cfg.depth_normal * losses.depth_normal_consistency(
-                out["depth"], out["normal"], out["alpha"], w2c[view], intr[view])
-        if cfg.distortion > 0 and step >= cfg.distortion_from:  # 2DGS: Σ_{i>j} wᵢwⱼ(zᵢ−zⱼ)², scale-free
-            loss = loss + cfg.distortion * out["distortion"].mean() / (extent * extent)
+        loss = _loss(out, images[view], w2c[view], intr[view], step, model, attract, extent, cfg)
         t1 = time.perf_counter()
         loss.backward()
         t2 = time.perf_counter()
         model.optimizer.step()
         model.optimizer.zero_grad(set_to_none=True)
-        with torch.no_grad():
-            if cfg.max_normal_scale > 0:
-                ls = model.params["log_scales"]
-                cap = math.log(cfg.max_normal_scale * extent)
-                i_min = ls.argmin(dim=1, keepdim=True)
-                ls.scatter_(1, i_min, ls.gather(1, i_min).clamp_max(cap))
-            radii = out["radii"]
-            model.vis_count += (radii > 0).to(torch.int32)
-            model.max_radii = torch.maximum(model.max_radii, radii.to(torch.int32))
+        _after_step(model, out["radii"], extent, cfg)
         t3 = time.perf_counter()
 
         with torch.no_grad():
@@ -292,13 +317,7 @@ def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResu
             hist[k].append(v)
 
         if densifying and step >= cfg.densify_from and step % cfg.densify_every == 0:
-            t4 = time.perf_counter()
-            ev = densify(model, cfg.density, extent, W, H, gen)
-            ev["pruned"] = prune(model, cfg.density, extent)
-            ev.update(step=step, count=len(model))
-            hist["density"].append(ev)
-            model.reset_stats()
-            hist["time_optimizer"][-1] += time.perf_counter() - t4
+            _density_step(model, step, extent, W, H, gen, hist, cfg)
         if cfg.opacity_reset_every > 0 and step % cfg.opacity_reset_every == 0 and step <= densify_until:
             with torch.no_grad():
                 lo = model.params["logit_opacities"]

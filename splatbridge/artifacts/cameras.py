@@ -200,6 +200,78 @@ def _image_size(path: Path, file_path: str) -> tuple[int, int] | None:
     return None
 
 
+def _frame_pose(fr: dict, where: str, problems: list[str]) -> np.ndarray | None:
+    """w2c (OpenCV) of one transforms.json frame, or None with the problem appended."""
+    tm = fr.get("transform_matrix")
+    try:
+        m = np.array(tm, dtype=np.float64)
+    except (TypeError, ValueError):
+        m = None
+    if m is None or m.shape != (4, 4):
+        shape = None if m is None else m.shape
+        problems.append(f"{where}.transform_matrix must be a 4x4 array of numbers, got "
+                        f"{'shape ' + str(shape) if shape is not None else repr(tm)[:60]}")
+    elif _check_rigid(m, f"{where}.transform_matrix", problems):
+        return rigid_inverse(m @ GL_FROM_CV)
+    return None
+
+
+def _frame_intrinsics(path: Path, i: int, fr: dict, doc: dict, fp: str, sizes: list, where: str,
+                      problems: list[str]) -> list[float] | None:
+    """[fx, fy, cx, cy] of one frame (frame keys override top-level ones; its size is appended to
+    ``sizes``), or None with the problem appended."""
+    # intrinsics: frame overrides top level
+    get = lambda k, fr=fr: fr.get(k, doc.get(k))  # noqa: E731
+    for k in _DISTORTION_KEYS:
+        v = get(k)
+        if v is not None and (not isinstance(v, (int, float)) or v != 0):
+            problems.append(f"{where}: distortion '{k}' = {v!r}; only undistorted pinhole cameras are supported")
+    wh = [get("w"), get("h")]
+    if any(v is None for v in wh):
+        size = _image_size(path, fp) if i == 0 or not sizes else sizes[0]
+        if size is None:
+            problems.append(f"{where}: no 'w'/'h' fields and the image '{fp}' cannot be read for its size")
+            return None
+        wh = [size[0] if wh[0] is None else wh[0], size[1] if wh[1] is None else wh[1]]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and float(v).is_integer()
+               for v in wh):
+        problems.append(f"{where}: 'w'/'h' must be positive integers, got {wh}")
+        return None
+    w, h = int(wh[0]), int(wh[1])
+    sizes.append((w, h))
+    fx, fy = get("fl_x"), get("fl_y")
+    if fx is None:
+        ax = get("camera_angle_x")
+        if ax is None:
+            problems.append(f"{where}: no focal length: expected 'fl_x' or 'camera_angle_x'")
+            return None
+        if not isinstance(ax, (int, float)) or not 0 < ax < math.pi:
+            problems.append(f"{where}: 'camera_angle_x' must be in (0, pi) radians, got {ax!r}")
+            return None
+        fx = 0.5 * w / math.tan(0.5 * ax)
+    if fy is None:
+        ay = get("camera_angle_y")
+        if ay is None:
+            fy = fx
+        elif isinstance(ay, (int, float)) and 0 < ay < math.pi:
+            fy = 0.5 * h / math.tan(0.5 * ay)
+        else:
+            problems.append(f"{where}: 'camera_angle_y' must be in (0, pi) radians, got {ay!r}")
+            return None
+    cx, cy = get("cx"), get("cy")
+    cx = 0.5 * w if cx is None else cx
+    cy = 0.5 * h if cy is None else cy
+    vals = {"fl_x": fx, "fl_y": fy, "cx": cx, "cy": cy}
+    bad = [k for k, v in vals.items()
+           if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v)]
+    bad += [k for k in ("fl_x", "fl_y") if k not in bad and vals[k] <= 0]
+    if bad:
+        problems.append(f"{where}: intrinsics {bad} must be finite numbers (focal lengths > 0), got "
+                        f"{ {k: vals[k] for k in bad} }")
+        return None
+    return [float(fx), float(fy), float(cx), float(cy)]
+
+
 def read_transforms_json(path, *, frame: str | None = None) -> Cameras:
     """Read a NeRF-synthetic or nerfstudio ``transforms.json`` into Cameras (w2c, OpenCV axes).
 
@@ -238,67 +310,12 @@ def read_transforms_json(path, *, frame: str | None = None) -> Cameras:
             fp = f"r_{i:03d}"
         name = Path(fp).name
         names.append(name if Path(name).suffix else name + ".png")
-        tm = fr.get("transform_matrix")
-        try:
-            m = np.array(tm, dtype=np.float64)
-        except (TypeError, ValueError):
-            m = None
-        if m is None or m.shape != (4, 4):
-            shape = None if m is None else m.shape
-            problems.append(f"{where}.transform_matrix must be a 4x4 array of numbers, got "
-                            f"{'shape ' + str(shape) if shape is not None else repr(tm)[:60]}")
-        elif _check_rigid(m, f"{where}.transform_matrix", problems):
-            w2cs.append(rigid_inverse(m @ GL_FROM_CV))
-        # intrinsics: frame overrides top level
-        get = lambda k, fr=fr: fr.get(k, doc.get(k))  # noqa: E731
-        for k in _DISTORTION_KEYS:
-            v = get(k)
-            if v is not None and (not isinstance(v, (int, float)) or v != 0):
-                problems.append(f"{where}: distortion '{k}' = {v!r}; only undistorted pinhole cameras are supported")
-        wh = [get("w"), get("h")]
-        if any(v is None for v in wh):
-            size = _image_size(path, fp) if i == 0 or not sizes else sizes[0]
-            if size is None:
-                problems.append(f"{where}: no 'w'/'h' fields and the image '{fp}' cannot be read for its size")
-                continue
-            wh = [size[0] if wh[0] is None else wh[0], size[1] if wh[1] is None else wh[1]]
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and float(v).is_integer()
-                   for v in wh):
-            problems.append(f"{where}: 'w'/'h' must be positive integers, got {wh}")
-            continue
-        w, h = int(wh[0]), int(wh[1])
-        sizes.append((w, h))
-        fx, fy = get("fl_x"), get("fl_y")
-        if fx is None:
-            ax = get("camera_angle_x")
-            if ax is None:
-                problems.append(f"{where}: no focal length: expected 'fl_x' or 'camera_angle_x'")
-                continue
-            if not isinstance(ax, (int, float)) or not 0 < ax < math.pi:
-                problems.append(f"{where}: 'camera_angle_x' must be in (0, pi) radians, got {ax!r}")
-                continue
-            fx = 0.5 * w / math.tan(0.5 * ax)
-        if fy is None:
-            ay = get("camera_angle_y")
-            if ay is None:
-                fy = fx
-            elif isinstance(ay, (int, float)) and 0 < ay < math.pi:
-                fy = 0.5 * h / math.tan(0.5 * ay)
-            else:
-                problems.append(f"{where}: 'camera_angle_y' must be in (0, pi) radians, got {ay!r}")
-                continue
-        cx, cy = get("cx"), get("cy")
-        cx = 0.5 * w if cx is None else cx
-        cy = 0.5 * h if cy is None else cy
-        vals = {"fl_x": fx, "fl_y": fy, "cx": cx, "cy": cy}
-        bad = [k for k, v in vals.items()
-               if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v)]
-        bad += [k for k in ("fl_x", "fl_y") if k not in bad and vals[k] <= 0]
-        if bad:
-            problems.append(f"{where}: intrinsics {bad} must be finite numbers (focal lengths > 0), got "
-                            f"{ {k: vals[k] for k in bad} }")
-            continue
-        intr.append([float(fx), float(fy), float(cx), float(cy)])
+        w2c = _frame_pose(fr, where, problems)
+        if w2c is not None:
+            w2cs.append(w2c)
+        k = _frame_intrinsics(path, i, fr, doc, fp, sizes, where, problems)
+        if k is not None:
+            intr.append(k)
     if len(set(sizes)) > 1:
         problems.append(f"all frames must share one image size, got {sorted(set(sizes))}")
     fr_name = frame if frame is not None else doc.get("frame", "z_up")
@@ -386,18 +403,8 @@ def _floats(tokens: list[str], where: str, problems: list[str]) -> list[float] |
     return vals
 
 
-def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
-    """Read COLMAP ``cameras.txt`` + ``images.txt`` from ``folder`` into Cameras (images in file order).
-
-    Accepts PINHOLE and SIMPLE_PINHOLE, and SIMPLE_RADIAL / RADIAL / OPENCV / FULL_OPENCV only when all
-    distortion parameters are 0. Quaternions must be unit within QUAT_TOL (then normalised).
-    frame: the world's up axis (COLMAP does not record it).
-    """
-    folder = Path(folder)
-    if frame not in FRAMES:
-        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
-    cpath, ipath = folder / "cameras.txt", folder / "images.txt"
-    problems: list[str] = []
+def _read_colmap_cameras(cpath: Path, problems: list[str]) -> dict[int, tuple[int, int, list[float]]]:
+    """CAMERA_ID -> (width, height, [fx, fy, cx, cy]) from a COLMAP cameras.txt; problems appended."""
     cams: dict[int, tuple[int, int, list[float]]] = {}
     for ln, text in _data_lines(cpath):
         if not text or text.startswith("#"):
@@ -442,6 +449,22 @@ def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
         if cid in cams:
             problems.append(f"{where}: CAMERA_ID {cid} defined twice")
         cams[cid] = (w, h, [fx, fy, cx, cy])
+    return cams
+
+
+def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
+    """Read COLMAP ``cameras.txt`` + ``images.txt`` from ``folder`` into Cameras (images in file order).
+
+    Accepts PINHOLE and SIMPLE_PINHOLE, and SIMPLE_RADIAL / RADIAL / OPENCV / FULL_OPENCV only when all
+    distortion parameters are 0. Quaternions must be unit within QUAT_TOL (then normalised).
+    frame: the world's up axis (COLMAP does not record it).
+    """
+    folder = Path(folder)
+    if frame not in FRAMES:
+        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
+    cpath, ipath = folder / "cameras.txt", folder / "images.txt"
+    problems: list[str] = []
+    cams = _read_colmap_cameras(cpath, problems)
     if not cams and not problems:
         problems.append("no cameras defined")
     _raise(cpath, problems)
