@@ -1,9 +1,11 @@
 """Engine overhead: per-node cost of a fully cached 20-node chain, of a fully cached real graph, of the
 cache key alone on the shipped bridge (code identity: ~100 module closures, dependency versions), and cold
-vs cached demo-graph runs.
+vs cached demo-graph runs; with --startup only the start-up of the CLI commands that need no method
+(validate / nodes / describe / graphs, read from the op manifest), each in a fresh process.
 
     python benchmarks/engine.py [--tiny]
-Writes benchmarks/results/engine.md.
+    python benchmarks/engine.py --startup [--repeat 5]
+Writes benchmarks/results/engine.md (or startup.md).
 """
 
 from __future__ import annotations
@@ -66,11 +68,62 @@ def _key_cost(reg, repeat: int) -> list[str]:
             f"on the first run of a process (parsing every source, reading distribution metadata)"]
 
 
+STARTUP = [["validate", "bridge"], ["nodes"], ["describe", "fit.gaussians"], ["graphs"]]
+_IMPORTED = ("import sys; from splatbridge.cli import main; main({argv!r}); "
+             "print('heavy:', sorted(m for m in ('torch', 'warp', 'OCP', 'pymeshlab', 'build123d') if m in sys.modules))")
+
+
+def _startup(repeat: int) -> None:
+    """Wall and CPU seconds (user + sys of the child) of `splatbridge CMD` in a fresh process: the first
+    call with an empty cache root builds the op manifest (imports every plugin), later calls read it."""
+    import resource
+    import subprocess
+
+    exe = [sys.executable, "-c", "import sys; from splatbridge.cli import main; sys.exit(main())"]
+    env = {k: v for k, v in os.environ.items() if k != "SPLATBRIDGE_PLUGINS"}
+
+    def once(argv: list[str]) -> tuple[float, float]:
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t = time.perf_counter()
+        subprocess.run(exe + argv, env=env, cwd=ROOT, check=True, capture_output=True)
+        wall = time.perf_counter() - t
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        env["SPLATBRIDGE_CACHE"] = str(Path(tmp) / "cache")
+        cold = once(["validate", "bridge"])
+        rows = ["| command | wall s (best of %d) | CPU s (best of %d) | heavy modules imported |" % (repeat, repeat),
+                "|---|---|---|---|",
+                f"| `validate bridge`, first use (builds the manifest) | {cold[0]:.2f} | {cold[1]:.2f} | all |"]
+        base = [once(["--version"]) for _ in range(repeat)]
+        rows.append(f"| `--version` (interpreter + CLI, the floor) | {min(b[0] for b in base):.2f} | "
+                    f"{min(b[1] for b in base):.2f} | none |")
+        for argv in STARTUP:
+            runs = [once(argv) for _ in range(repeat)]
+            heavy = subprocess.run([sys.executable, "-c", _IMPORTED.format(argv=argv)], env=env, cwd=ROOT,
+                                   capture_output=True, text=True).stdout.strip().splitlines()[-1]
+            rows.append(f"| `{' '.join(argv)}` | {min(r[0] for r in runs):.2f} | {min(r[1] for r in runs):.2f} | "
+                        f"{heavy.removeprefix('heavy: ')} |")
+            print(rows[-1])
+    load = os.getloadavg()[0]
+    lines = ["## CLI start-up (benchmarks/engine.py --startup)", ""] + rows + [
+        "", f"Measured with `python benchmarks/engine.py --startup --repeat {repeat}` on {os.cpu_count()} cores, "
+        f"1-min load average {load:.1f} at the end (wall time is inflated by the load; CPU time much less).", ""]
+    out = ROOT / "benchmarks" / "results" / "startup.md"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text("\n".join(lines))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tiny", action="store_true")
     ap.add_argument("--graph", default=None, help="demo graph for cold vs cached (default: quickstart)")
+    ap.add_argument("--startup", action="store_true", help="only the CLI start-up table (results/startup.md)")
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
+    if args.startup:
+        return _startup(args.repeat)
     reg = discover()
     n = 20
     lines = ["## Engine overhead (benchmarks/engine.py)", ""]

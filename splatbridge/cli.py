@@ -108,9 +108,9 @@ def _cmd_nodes(verbose: bool) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from .registry import get_registry
+    from .manifest import registry
 
-    reg = get_registry()
+    reg = registry()  # the op manifest: no method imported
     if not sys.stdout.isatty():  # plain, greppable lines for pipes and scripts
         for op in sorted(reg.ops):
             s = reg.ops[op]
@@ -142,6 +142,15 @@ def _cmd_nodes(verbose: bool) -> None:
         con.print(f"[yellow]{len(reg.errors)} plugin(s) failed to load; `splatbridge nodes --verbose` shows why[/]")
 
 
+def _relative(location: str) -> str:
+    from pathlib import Path
+
+    try:
+        return str(Path(location).relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return location
+
+
 def _source_location(fn) -> str:
     """'path/to/file.py:line' of an op's function, relative to the working directory when inside it."""
     import inspect
@@ -161,11 +170,11 @@ def _source_location(fn) -> str:
 
 
 def _cmd_describe(op: str) -> None:
-    from .registry import get_registry
+    from .manifest import registry
 
-    s = get_registry().get(op)
-    print(f"{s.op}  (version {s.version}, from {s.distribution}: {s.module}.{s.fn.__name__})")
-    print(f"  source: {_source_location(s.fn)}")
+    s = registry().get(op)  # the op manifest: no method imported
+    print(f"{s.op}  (version {s.version}, from {s.distribution}: {s.module}.{s._e['qualname']})")
+    print(f"  source: {_relative(s.source) if s.source else _source_location(s.fn)}")
     if s.description:
         print(f"  {s.description}")
     print("inputs:")
@@ -265,7 +274,12 @@ def _dispatch(args, debug: bool) -> int:
         from .graph import find_graph, load_graph
 
         path = find_graph(args.graph)
-        graph = load_graph(path, _overrides_to_dict(args.overrides))
+        if args.cmd == "validate":
+            from .manifest import registry
+
+            graph = load_graph(path, _overrides_to_dict(args.overrides), registry=registry())  # no method imported
+        else:
+            graph = load_graph(path, _overrides_to_dict(args.overrides))
         if args.cmd == "validate":
             print(f"{path}: ok — graph '{graph.name}', {len(graph.nodes)} nodes, outputs: {', '.join(graph.outputs)}")
             return 0
