@@ -516,7 +516,7 @@ class Cache:
                 sha = hashlib.sha256(data).hexdigest()
                 shas[name], sizes[name] = sha, len(data)
                 blob = self.blobs / sha
-                if not blob.exists():
+                if not _intact(blob, sha, len(data)):  # absent, or a damaged copy under the right name
                     try:
                         _fsync_write(blob, data)
                     except OSError as exc:
@@ -644,6 +644,13 @@ class Cache:
             if now - p.stat().st_mtime > 60:
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
         return {"removed_entries": removed, "freed_bytes": freed, "size": self.size()}
+
+
+def _intact(blob: Path, sha: str, size: int) -> bool:
+    try:
+        return blob.stat().st_size == size and _sha256_file(blob) == sha
+    except FileNotFoundError:
+        return False
 
 
 def _move(src: Path, dst: Path) -> None:

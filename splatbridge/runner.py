@@ -55,7 +55,7 @@ class RunResult:
     manifests: dict[str, Manifest]
     run_dir: Path | None
     seconds: float
-    artifacts: dict[str, Artifact] = field(default_factory=dict)  # in-memory outputs computed this run
+    artifacts: dict[str, Artifact] = field(default_factory=dict)  # outputs of this run, as handed downstream
     cache: Cache | None = None
 
     def artifact(self, name: str) -> Artifact:
@@ -255,6 +255,10 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
     t0 = time.perf_counter()
     records: dict[str, NodeRecord] = {}
     manifests: dict[str, Manifest] = {}
+    # inputs handed to a node are the stored artifacts (loaded once per run), not the producer's object:
+    # a key names its inputs by digest, so the result must follow from the stored bytes alone (OCCT
+    # shapes carry float bits a STEP file does not, which differ between processes). Artifact types whose
+    # files give back exactly the object declare ``roundtrip_exact = True`` and are passed in memory.
     artifacts: dict[str, Artifact] = {}
     lock = threading.Lock()
     forced = set(graph.order) if force is True else set(force or [])
@@ -393,8 +397,8 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
                     with lock:
                         manifests[n] = m
                         records[n] = rec
-                        if out is not None:
-                            artifacts[n] = out
+                        if out is not None and getattr(type(out), "roundtrip_exact", False):
+                            artifacts[n] = out  # the stored files give back exactly this object
     finally:
         sampler.close()
     for n in pending:

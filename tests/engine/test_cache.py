@@ -142,8 +142,9 @@ def test_corrupt_blob_is_detected_and_recomputed(chain_registry, tmp_path):
     blob.write_bytes(blob.read_bytes()[:10])  # truncated
     with pytest.warns(UserWarning, match="corrupt"):
         res = run(CHAIN, chain_registry, cache)
-    # b and c hold equal Metrics, so they share one content-addressed blob: both are recomputed
-    assert sorted(res.misses) == ["b", "c"]
+    # b and c hold equal Metrics, so they share one content-addressed blob: b is recomputed and its store
+    # rewrites the damaged blob (a blob under the right name is checked before it is trusted), so c hits
+    assert res.misses == ["b"] and "c" in res.hits
     assert res.artifact("d")["value"] == 4.0
     # a damaged manifest is a miss too
     (cache.keys / f"{first.manifests['a'].key}.json").write_text("{not json")
