@@ -283,7 +283,10 @@ class ManifestSpec:
         return [n for n, f in self._e["fields"].items() if f["file"]]
 
     def param_fields(self) -> dict[str, dict]:
-        return self._e["param_fields"]
+        """As NodeSpec.param_fields; defaults in their declared type (a tuple stays a tuple)."""
+        fields = self.params_model.model_fields
+        return {n: {**f, "default": None if f["required"] else fields[n].default} if n in fields else f
+                for n, f in self._e["param_fields"].items()}
 
     def validate_params(self, params: dict) -> pydantic.BaseModel:
         return self.params_model.model_validate(params)

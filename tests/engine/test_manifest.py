@@ -1,24 +1,23 @@
 """The op manifest: validate / nodes / describe without importing methods, same answers as the real registry."""
 
-import json
 import os
 import subprocess
 import sys
 
 from splatbridge import manifest
 from splatbridge.graph import load_graph, shipped_graphs
-from splatbridge.registry import get_registry
+from splatbridge.registry import discover
 
 
 def test_manifest_validates_every_shipped_graph_like_the_real_registry(tmp_path, monkeypatch):
     monkeypatch.setenv("SPLATBRIDGE_CACHE", str(tmp_path))
-    fast, real = manifest.registry(), get_registry()
+    fast, real = manifest.registry(), discover()  # not get_registry(): no process-wide state
     assert set(fast.ops) == set(real.ops)
     for op, s in fast.ops.items():
         r = real.ops[op]
         assert s._e["fields"] is not None, f"{op}: params model not rebuilt from the manifest"
         assert (s.version, s.input_names, s.output, s.file_params) == (r.version, r.input_names, r.output, r.file_params)
-        assert s.param_fields() == json.loads(json.dumps(r.param_fields(), default=repr)), op  # tuples -> lists
+        assert s.param_fields() == r.param_fields(), op  # what describe prints
     for name, path in shipped_graphs().items():
         a = {n: b.params for n, b in load_graph(path, registry=fast).nodes.items()}
         b = {n: b.params for n, b in load_graph(path, registry=real).nodes.items()}
