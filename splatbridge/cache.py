@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from filelock import FileLock
@@ -411,6 +411,7 @@ class Manifest:
     material: dict
     created: float
     seconds: float
+    warnings: list[str] = field(default_factory=list)  # what the node warned while computing it (replayed on hits)
 
     def to_json(self) -> dict:
         return self.__dict__.copy()
@@ -498,7 +499,8 @@ class Cache:
         return out
 
     # -- write
-    def store(self, key: str, artifact: Artifact, op: str, material: dict, seconds: float) -> Manifest:
+    def store(self, key: str, artifact: Artifact, op: str, material: dict, seconds: float,
+              warnings: list[str] | None = None) -> Manifest:
         """Save an artifact's files as blobs, then its manifest (last: the manifest is the commit)."""
         if type(artifact).kind not in ARTIFACT_TYPES or ARTIFACT_TYPES[type(artifact).kind] is not type(artifact):
             raise CacheError(f"op '{op}' returned {type(artifact).__name__}, which is not a registered artifact type")
@@ -522,7 +524,8 @@ class Cache:
                     except OSError as exc:
                         raise CacheError(f"op '{op}': cannot write to the cache at {self.root} ({exc})") from exc
             digest = digest_files(type(artifact), tmpdir, files)
-        m = Manifest(key, type(artifact).kind, shas, sizes, digest, op, material, time.time(), seconds)
+        m = Manifest(key, type(artifact).kind, shas, sizes, digest, op, material, time.time(), seconds,
+                     list(warnings or []))
         try:
             _fsync_write(self.keys / f"{key}.json", json.dumps(m.to_json(), indent=1, sort_keys=True).encode())
         except OSError as exc:

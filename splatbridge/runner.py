@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from . import __version__, atomic
+from . import __version__, atomic, node_warnings
 from .artifacts import Artifact
 from .cache import (Cache, CodeIdentity, Manifest, _norm, code_identity, distribution_version, key_material,
                     key_of)
@@ -46,6 +46,7 @@ class NodeRecord:
     digest: str
     status: str = "ok"  # ok | failed | skipped
     error: str | None = None
+    warnings: list[str] = field(default_factory=list)  # shown while the node ran (hits: as recorded then)
 
 
 @dataclass
@@ -252,6 +253,7 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
     """
     cache = cache or Cache()
     emit = on_event or (lambda **kw: None)
+    node_warnings.install()  # process-wide hook: installed here, on the calling thread, never from a worker
     t0 = time.perf_counter()
     records: dict[str, NodeRecord] = {}
     manifests: dict[str, Manifest] = {}
@@ -317,7 +319,8 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
                             inputs[inp] = artifacts[src]
                     token = _set_progress_sink(lambda **kw: emit(kind="node_progress", node=name, **kw))
                     try:
-                        out = b.spec.call(inputs, b.params)
+                        with node_warnings.capture() as caught:
+                            out = b.spec.call(inputs, b.params)
                     except SplatbridgeError as exc:
                         raise NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op) from exc
                     except Exception as exc:
@@ -331,12 +334,13 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
                         raise NodeError(f"node '{name}' ({b.spec.op}) returned {type(out).__name__}, "
                                         f"expected {b.spec.output.__name__}", node=name, op=b.spec.op)
                     try:
-                        m = cache.store(key, out, b.spec.op, material, time.perf_counter() - start)
+                        m = cache.store(key, out, b.spec.op, material, time.perf_counter() - start,
+                                      warnings=caught)
                     except CacheError as exc:
                         raise NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op) from exc
         secs = time.perf_counter() - start
         rec = NodeRecord(b.spec.op, key, hit, round(secs, 4), sampler.end(name), dict(b.inputs), b.params,
-                         b.spec.output.__name__, m.digest)
+                         b.spec.output.__name__, m.digest, warnings=list(m.warnings))
         emit(kind="node_end", node=name, op=b.spec.op, hit=hit, seconds=secs)
         return rec, m, out
 

@@ -83,3 +83,12 @@ def export(a: Metrics, *, path: str) -> Metrics:
     _log("export")
     open(path, "w").write(str(a["value"]))
     return a
+
+
+@node("test.warn", version="1")
+def warn(a: Metrics, *, dropped: int = 3) -> Metrics:
+    """Drops `dropped` elements and says so, as the readers do (a warning with counts)."""
+    import warnings
+
+    warnings.warn(f"test.warn: dropped {dropped} elements", UserWarning, stacklevel=2)
+    return Metrics({"value": a["value"] - dropped})
