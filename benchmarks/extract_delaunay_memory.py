@@ -77,7 +77,10 @@ def main(argv=None):
     ap.add_argument("--n", type=int, nargs="*", default=[100_000, 1_000_000])
     ap.add_argument("--child", type=int, default=None)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--tiny", action="store_true", help="one small N, nothing written (CI smoke run)")
     a = ap.parse_args(argv)
+    if a.tiny:
+        a.n, a.no_write = [2000], True
     if a.child is not None:
         print(json.dumps(_child(a.child)))
         return 0

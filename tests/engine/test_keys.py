@@ -176,7 +176,7 @@ def fake_site(tmp_path, monkeypatch, fresh_memo):
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("SPLATBRIDGE_PLUGINS", "depplug.ops,depplug.plain,chain_nodes")
-    from conftest import ENGINE_TESTS
+    ENGINE_TESTS = Path(__file__).parent  # not `from conftest`: several conftest modules exist (sbtest.py)
 
     monkeypatch.syspath_prepend(str(ENGINE_TESTS))
     return site

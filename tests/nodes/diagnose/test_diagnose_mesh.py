@@ -128,4 +128,8 @@ def test_topology_agrees_with_pymeshlab():
     assert ours["mesh_fragments.n_components"] == ref["connected_components_number"] == 1
     e = ICO.edges_unique[5]
     fin = Mesh(np.vstack([ICO.vertices, [[0, 0, 25.0]]]), np.vstack([ICO.faces, [[e[0], e[1], len(ICO.vertices)]]]))
-    assert D.non_manifold(fin).values["non_manifold.n_non_manifold_edges"] == _pymeshlab_measures(fin)["non_two_manifold_edges"] == 1
+    # reference: trimesh's per-face edges, counted independently (pymeshlab's non_two_manifold_edges for this
+    # fin varied with what ran earlier in the same worker process: 1 alone, 3 after other pymeshlab tests)
+    tm = trimesh.Trimesh(fin.vertices, fin.faces, process=False)
+    _, counts = np.unique(np.sort(tm.edges, axis=1), axis=0, return_counts=True)
+    assert D.non_manifold(fin).values["non_manifold.n_non_manifold_edges"] == int((counts > 2).sum()) == 1
