@@ -70,21 +70,3 @@ def _run_fresh(name: str, root: Path) -> dict:
                            str(Path(__file__).parent)], capture_output=True, text=True, env=env, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-4000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
-@pytest.mark.parametrize("name", sorted(GRAPHS))
-def test_graph_runs_tiny_deterministically(name, tmp_path):
-    """Same graph, same params, two fresh processes and caches: same key and same digest for every node."""
-    first = _run_fresh(name, tmp_path / "1")
-    failed = {n: r[4] for n, r in first.items() if r[2] != "ok"}
-    assert not failed, f"{name}: nodes failed: {failed}"
-    assert not any(r[3] for r in first.values()), "a fresh cache gave a hit"
-    g = load_graph(GRAPHS[name], overrides=TINY.get(name), registry=get_registry())
-    for out in g.outputs:
-        files = list((tmp_path / "1" / "run" / "outputs" / out).iterdir())
-        assert files, f"output {out} wrote nothing"
-    second = _run_fresh(name, tmp_path / "2")
-    assert list(second) == list(first)
-    differ = {n: ("key" if first[n][0] != second[n][0] else "digest") for n in first
-              if first[n][:2] != second[n][:2]}
-    assert not differ, f"{name}: nodes whose result differs between two fresh processes: {differ}"

@@ -26,7 +26,7 @@ def leftovers(root):
     return [p for p in root.rglob("*") if p.is_file() and (p.name.endswith(".tmp") or p.parent.name == "tmp")]
 
 
-def test_sigkill_while_writing_an_entry_then_recover(tmp_path):
+def test_sigkill_while_writing_an_entry_then_recover(tmp_path, monkeypatch):
     root = tmp_path / "cache"
     code = textwrap.dedent(f"""
         import os, signal, sys
@@ -53,8 +53,8 @@ def test_sigkill_while_writing_an_entry_then_recover(tmp_path):
     assert [m.op for m in cache.entries()] == ["test.const"]
     from splatbridge.registry import discover
 
-    os.environ["SPLATBRIDGE_PLUGINS"] = "chain_nodes"
-    sys.path.insert(0, os.path.dirname(__file__))
+    monkeypatch.setenv("SPLATBRIDGE_PLUGINS", "chain_nodes")  # not os.environ: it leaked into later subprocesses
+    monkeypatch.syspath_prepend(os.path.dirname(__file__))
     res = run_graph(validate(GRAPH, discover()), cache=cache)
     assert res.hits == ["a"] and res.misses == ["b"] and res.artifact("b")["value"] == 5.0
     cache.gc()  # stale temp files are removed by gc once older than a minute

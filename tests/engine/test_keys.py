@@ -1,6 +1,7 @@
 """What a cache key covers: the code a node runs (dynamic imports included) and its dependency versions."""
 
 import importlib.metadata
+from pathlib import Path
 import textwrap
 
 import pytest

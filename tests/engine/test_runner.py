@@ -11,6 +11,7 @@ from splatbridge.cache import Cache
 from splatbridge.cli import main
 from splatbridge.errors import NodeError
 from splatbridge.graph import validate
+from splatbridge import registry
 from splatbridge.registry import discover
 from splatbridge.runner import run_graph
 
@@ -56,6 +57,7 @@ def test_cli_keep_going_exits_non_zero_and_marks_the_failed_node(chain_registry,
     graph = tmp_path / "failing.yaml"
     graph.write_text(json.dumps(FAILING))  # JSON is YAML
     run_dir = tmp_path / "run"
+    monkeypatch.setattr(registry, "_default", chain_registry)  # the CLI's process-wide registry, with the test ops
     code = main(["run", str(graph), "--keep-going", "--quiet", "--cache-dir", str(tmp_path / "c"),
                  f"hydra.run.dir={run_dir}"])
     assert code == 1
