@@ -17,7 +17,7 @@ JOBS   ?= 2
 PYTEST_ARGS := -n $(JOBS) --dist loadfile -p no:dash -q
 # hashes checked, nothing resolved: the lock is the whole environment
 PIP_LOCKED := -m pip install --quiet --require-hashes --no-deps
-PIP_COMPILE := $(TOOLS)/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras \
+PIP_COMPILE := $(abspath $(TOOLS))/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras \
 	--no-emit-index-url --no-emit-find-links --no-emit-trusted-host
 
 .PHONY: all demo test bench bench-tiny lock test-latest clean-venv
@@ -55,7 +55,7 @@ $(TOOLS)/bin/pip-compile:
 #   make lock UPGRADE=1  # take the newest versions, then `make test` before committing
 lock: $(TOOLS)/bin/pip-compile
 	$(PIP_COMPILE) $(if $(UPGRADE),--upgrade) --extra test -o $(LOCK) pyproject.toml requirements/torch-cpu.in
-	cd requirements && ../$(PIP_COMPILE) $(if $(UPGRADE),--upgrade) -o bench.txt bench.in
+	cd requirements && $(PIP_COMPILE) $(if $(UPGRADE),--upgrade) -o bench.txt bench.in
 
 # The canary: newest versions the ranges allow (torch stays the local CPU wheel), same suite.
 test-latest:

@@ -1,0 +1,1 @@
+"""Captured image sets in: NeRF-synthetic and COLMAP layouts read into a RenderSet with its Cameras."""
