@@ -36,6 +36,7 @@ from . import losses
 from .attraction import MeshDistance
 from .density import DensityConfig, densify, prune
 from .model import SplatModel
+from .views import TrainViews
 from ..render.autograd import rasterize as _warp_rasterize
 
 
@@ -76,8 +77,10 @@ class FitConfig(DensityConfig):
     depth_normal: Annotated[float, Field(ge=0, description="weight of 2DGS depth-normal consistency "
                                          "(rendered normal vs normal of the rendered depth)")] = 0.0
     depth_normal_from: Annotated[int, Field(ge=0, description="first step with depth-normal consistency")] = 0
-    mode: Annotated[Literal["3dgs", "surfel"], Field(description="3dgs = ellipsoids; surfel = 2DGS disks "
-                                                   "(ray-splat intersection depth, disk normals)")] = "3dgs"
+    mode: Annotated[Literal["3dgs", "surfel", "hybrid"], Field(
+        description="3dgs = ellipsoids; surfel = 2DGS disks (ray-splat intersection depth, disk normals); hybrid = "
+                    "ellipsoids composited in one pass with the opaque 'mesh' input (UniMGS-style: splats behind "
+                    "the mesh are hidden, the mesh colour from render.mesh shows under them)")] = "3dgs"
     distortion: Annotated[float, Field(ge=0, description="weight of the 2DGS depth distortion Σ wᵢwⱼ(zᵢ−zⱼ)² "
                                        "over extent² (surfel mode only; 2DGS schedule: from 10 % of the steps)")] = 0.0
     distortion_from: Annotated[int, Field(ge=0, description="first step with the distortion loss")] = 0
@@ -96,7 +99,15 @@ class FitConfig(DensityConfig):
     checkpoint_dir: Annotated[str | None, Field(description="directory for step_NNNNNN.ply, final.ply and "
                                                 "history.json (atomic writes); None = none")] = None
     background: Annotated[list[float], Field(min_length=3, max_length=3, description="RGB in [0, 1] the "
-                                             "target was rendered over")] = [0.0, 0.0, 0.0]
+                                             "target was rendered (or composited) over")] = [0.0, 0.0, 0.0]
+    random_background: Annotated[bool, Field(description="train each step over a seeded random background colour, "
+                                             "the target recomposited by its mask (RenderSet mask, else alpha)")] = False
+    mask_loss: Annotated[float, Field(ge=0, description="weight of L1 between the rendered alpha and the target "
+                                      "mask")] = 0.0
+    exposure: Annotated[bool, Field(description="fit a per-image affine colour (3x3 + offset, identity at the "
+                                    "start) on training views, for photos with varying exposure")] = False
+    exposure_reg: Annotated[float, Field(ge=0, description="weight of |A - I|^2 + |b|^2 of each image's colour "
+                                         "map")] = 0.1
     from_mesh: Annotated[bool | None, Field(description="the input Gaussians were initialised on the mesh (lower "
                                             "prune threshold); None = when 'mesh' is given or they are bound")] = None
     seed: int = 0
@@ -164,8 +175,10 @@ def _check_inputs(g: Gaussians, cams: Cameras, target: RenderSet, mesh: Mesh | N
         problems.append(f"mesh_attraction={cfg.mesh_attraction} needs the 'mesh' input")
     if cfg.sh_degree is not None and not 0 <= cfg.sh_degree <= 3:
         problems.append(f"sh_degree must be 0..3, got {cfg.sh_degree}")
-    if cfg.mode not in ("3dgs", "surfel"):
-        problems.append(f"mode must be '3dgs' or 'surfel', got {cfg.mode!r}")
+    if cfg.mode not in ("3dgs", "surfel", "hybrid"):
+        problems.append(f"mode must be '3dgs', 'surfel' or 'hybrid', got {cfg.mode!r}")
+    if cfg.mode == "hybrid" and mesh is None:
+        problems.append("mode='hybrid' needs the 'mesh' input (the opaque mesh the Gaussians are composited with)")
     if cfg.distortion > 0 and cfg.mode != "surfel":
         problems.append(f"distortion={cfg.distortion} needs mode='surfel' (3DGS renders have no ray-splat depths)")
     if problems:
@@ -200,23 +213,84 @@ def fit_gaussians(gaussians: Gaussians, cameras: Cameras, target: RenderSet, mes
     return _fit(gaussians, cameras, target, mesh, cfg, rasterize or _warp_rasterize)
 
 
-def _loss(out: dict, image: torch.Tensor, w2c: torch.Tensor, intr: torch.Tensor, step: int, model: SplatModel,
-          attract: MeshDistance | None, extent: float, cfg: FitConfig) -> torch.Tensor:
-    """L1 + D-SSIM against ``image`` plus the regularisers ``cfg`` turns on at ``step``."""
-    pred = out["rgb"]
-    loss = losses.photometric_loss(pred, image, cfg.lambda_dssim)
-    if attract is not None:
-        loss = loss + cfg.mesh_attraction * attract.loss(model.params["means"])
+# near plane of the rasteriser as a fraction of the extent: scale-aware (a fixed 0.01 would clip a
+# millimetre-sized object in metres and is meaningless in millimetres)
+NEAR_FRACTION = 1e-3
+
+
+@dataclass
+class _Run:
+    """One fit while it runs: the trainable model, the views, the schedule state and the history."""
+
+    model: SplatModel
+    views: TrainViews
+    cfg: FitConfig
+    rasterize: object
+    extent: float
+    max_degree: int
+    attract: MeshDistance | None
+    train_views: np.ndarray
+    test_views: np.ndarray
+    hist: dict
+    degree: int = 0
+    last_test: dict | None = None
+
+    @property
+    def size(self) -> tuple[int, int]:
+        H, W = self.views.images.shape[1:3]
+        return W, H
+
+    def render(self, view: int, bg: torch.Tensor, accum=None) -> dict:
+        p, (W, H) = self.model.params, self.size
+        mode = "3dgs" if self.cfg.mode == "hybrid" else self.cfg.mode
+        return self.rasterize(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], self.model.sh,
+                              self.views.w2c[view], self.views.intr[view], W, H, sh_degree=self.degree,
+                              background=bg, absgrad_accum=accum, mode=mode, near=NEAR_FRACTION * self.extent,
+                              **self.views.occluder(view, bg))
+
+    def evaluate(self, step: int) -> dict | None:
+        """Mean PSNR / SSIM over the held-out views (given background, no exposure); recorded."""
+        if not len(self.test_views):
+            return None
+        ps, ss = [], []
+        with torch.no_grad():
+            for v in self.test_views:
+                pred = self.render(int(v), self.views.background)["rgb"].clamp(0, 1)
+                ps.append(_psnr(pred, self.views.images[v]))
+                ss.append(float(losses.ssim(pred, self.views.images[v], padding="valid")))
+        rec = {"step": step, "psnr": float(np.mean(ps)), "ssim": float(np.mean(ss))}
+        self.hist["test"].append(rec)
+        self.last_test = rec
+        return rec
+
+
+def _psnr(pred: torch.Tensor, image: torch.Tensor) -> float:
+    return losses.psnr_from_mse(float(((pred.detach().clamp(0, 1) - image) ** 2).mean()))
+
+
+def _loss(out: dict, image: torch.Tensor, view: int, step: int, run: _Run) -> tuple[torch.Tensor, torch.Tensor]:
+    """(loss, exposed prediction): L1 + D-SSIM of the exposed render against ``image`` plus the
+    regularisers ``cfg`` turns on at ``step``."""
+    cfg, model, extent, views = run.cfg, run.model, run.extent, run.views
+    pred = views.expose(out["rgb"], view)
+    loss = losses.photometric_loss(pred, image, cfg.lambda_dssim) + views.exposure_penalty(view)
+    if cfg.mask_loss > 0:
+        alpha = out["alpha"]
+        if views.mesh_hit is not None:
+            alpha = torch.where(views.mesh_hit[view], torch.ones_like(alpha), alpha)
+        loss = loss + cfg.mask_loss * losses.l1(alpha, views.masks[view])
+    if run.attract is not None:
+        loss = loss + cfg.mesh_attraction * run.attract.loss(model.params["means"])
     if cfg.flatness > 0:
         loss = loss + cfg.flatness * losses.flatness(model.params["log_scales"], extent)
     if cfg.opacity_entropy > 0:
         loss = loss + cfg.opacity_entropy * losses.opacity_entropy(model.params["logit_opacities"])
     if cfg.depth_normal > 0 and step >= cfg.depth_normal_from:
         loss = loss + cfg.depth_normal * losses.depth_normal_consistency(
-            out["depth"], out["normal"], out["alpha"], w2c, intr)
+            out["depth"], out["normal"], out["alpha"], views.w2c[view], views.intr[view])
     if cfg.distortion > 0 and step >= cfg.distortion_from:  # 2DGS: Σ_{i>j} wᵢwⱼ(zᵢ−zⱼ)², scale-free
         loss = loss + cfg.distortion * out["distortion"].mean() / (extent * extent)
-    return loss
+    return loss, pred
 
 
 def _after_step(model: SplatModel, radii: torch.Tensor, extent: float, cfg: FitConfig) -> None:
@@ -244,10 +318,8 @@ def _density_step(model: SplatModel, step: int, extent: float, W: int, H: int, g
     hist["time_optimizer"][-1] += time.perf_counter() - t4
 
 
-def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResult:
-    rng = np.random.default_rng(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    C, H, W = target.rgb.shape[:3]
+def _start(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> _Run:
+    """Build the model, the views, the split and an empty history."""
     max_degree = gaussians.sh_degree if cfg.sh_degree is None else cfg.sh_degree
     extent = _scene_extent(gaussians, mesh)
     lrs = {"means": cfg.lr_means * extent, "log_scales": cfg.lr_log_scales, "quats": cfg.lr_quats,
@@ -255,85 +327,78 @@ def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResu
     from_mesh = cfg.from_mesh if cfg.from_mesh is not None else (mesh is not None or gaussians.bound)
     model = SplatModel(gaussians, max_degree, lrs, from_mesh)
     attract = MeshDistance(mesh) if (mesh is not None and cfg.mesh_attraction > 0) else None
-
-    w2c = torch.tensor(cameras.w2c, dtype=torch.float32)
-    intr = torch.tensor(np.stack([cameras.fx, cameras.fy, cameras.cx, cameras.cy], 1), dtype=torch.float32)
-    images = torch.from_numpy(np.ascontiguousarray(target.rgb, np.float32))
-    bg = torch.tensor(cfg.background, dtype=torch.float32)
-    test_mask = held_out_mask(C, cfg.test_every)
+    views = TrainViews(cameras, target, cfg.background, mesh=mesh, hybrid=cfg.mode == "hybrid",
+                       exposure=cfg.exposure, exposure_reg=cfg.exposure_reg,
+                       random_background=cfg.random_background, seed=cfg.seed)
+    test_mask = held_out_mask(len(views), cfg.test_every)
     train_views, test_views = np.flatnonzero(~test_mask), np.flatnonzero(test_mask)
-    densify_until = cfg.densify_until or cfg.iterations // 2
     hist = {k: [] for k in ("step", "loss", "psnr", "count", "time_forward", "time_backward", "time_optimizer")}
     hist.update(test=[], density=[], train_views=train_views.tolist(), test_views=test_views.tolist(),
                 extent=extent, config=_config_dict(cfg))
-    queue: list[int] = []
+    return _Run(model, views, cfg, rasterize, extent, max_degree, attract, train_views, test_views, hist)
 
-    def render(view: int, degree: int, accum=None):
-        return rasterize(model.params["means"], model.params["log_scales"], model.params["quats"],
-                         model.params["logit_opacities"], model.sh, w2c[view], intr[view], W, H,
-                         sh_degree=degree, background=bg, absgrad_accum=accum, mode=cfg.mode)
 
-    def evaluate(step: int) -> dict | None:
-        if not len(test_views):
-            return None
-        ps, ss = [], []
+def _train_step(run: _Run, step: int, view: int, densifying: bool) -> None:
+    """One view: render, loss, backward, Adam (Gaussians and exposure), bookkeeping into the history."""
+    bg = run.views.step_background()
+    image = run.views.target(view, bg)
+    t0 = time.perf_counter()
+    out = run.render(view, bg, accum=run.model.grad_accum if densifying else None)
+    loss, pred = _loss(out, image, view, step, run)
+    t1 = time.perf_counter()
+    loss.backward()
+    t2 = time.perf_counter()
+    run.model.optimizer.step()
+    run.model.optimizer.zero_grad(set_to_none=True)
+    run.views.exposure_step()
+    _after_step(run.model, out["radii"], run.extent, run.cfg)
+    t3 = time.perf_counter()
+    for k, v in (("step", step), ("loss", float(loss.detach())), ("psnr", _psnr(pred, image)),
+                 ("count", len(run.model)), ("time_forward", t1 - t0), ("time_backward", t2 - t1),
+                 ("time_optimizer", t3 - t2)):
+        run.hist[k].append(v)
+
+
+def _between_steps(run: _Run, step: int, densifying: bool, densify_until: int, gen: torch.Generator,
+                   like: Gaussians) -> None:
+    """Density control, opacity reset, held-out evaluation and checkpoints due after ``step``."""
+    cfg, (W, H) = run.cfg, run.size
+    if densifying and step >= cfg.densify_from and step % cfg.densify_every == 0:
+        _density_step(run.model, step, run.extent, W, H, gen, run.hist, cfg)
+    if cfg.opacity_reset_every > 0 and step % cfg.opacity_reset_every == 0 and step <= densify_until:
         with torch.no_grad():
-            for v in test_views:
-                out = render(int(v), degree)
-                pred = out["rgb"].clamp(0, 1)
-                ps.append(losses.psnr_from_mse(float(((pred - images[v]) ** 2).mean())))
-                ss.append(float(losses.ssim(pred, images[v], padding="valid")))
-        rec = {"step": step, "psnr": float(np.mean(ps)), "ssim": float(np.mean(ss))}
-        hist["test"].append(rec)
-        return rec
+            run.model.params["logit_opacities"].clamp_max_(math.log(0.01 / 0.99))
+    if cfg.eval_every > 0 and step % cfg.eval_every == 0 and step != cfg.iterations:
+        run.evaluate(step)
+    if cfg.checkpoint_dir and cfg.checkpoint_every > 0 and step % cfg.checkpoint_every == 0:
+        _checkpoint(Path(cfg.checkpoint_dir), step, run.model.to_gaussians(like, run.max_degree), run.hist)
 
-    degree = 0
-    last_test = None
+
+def _fit(gaussians, cameras, target, mesh, cfg: FitConfig, rasterize) -> FitResult:
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    run = _start(gaussians, cameras, target, mesh, cfg, rasterize)
+    densify_until = cfg.densify_until or cfg.iterations // 2
+    queue: list[int] = []
     for step in range(1, cfg.iterations + 1):
         t = (step - 1) / max(cfg.iterations - 1, 1)
-        model.set_lr("means", extent * math.exp((1 - t) * math.log(cfg.lr_means) + t * math.log(cfg.lr_means_final)))
-        degree = min(max_degree, (step - 1) // cfg.sh_increase_every) if cfg.sh_increase_every > 0 else max_degree
+        run.model.set_lr("means", run.extent * math.exp((1 - t) * math.log(cfg.lr_means) + t * math.log(cfg.lr_means_final)))
+        run.degree = (min(run.max_degree, (step - 1) // cfg.sh_increase_every) if cfg.sh_increase_every > 0
+                      else run.max_degree)
         if not queue:
-            queue = rng.permutation(train_views).tolist()
-        view = queue.pop()
+            queue = rng.permutation(run.train_views).tolist()
         densifying = cfg.densify and step <= densify_until
-
-        t0 = time.perf_counter()
-        out = render(view, degree, accum=model.grad_accum if densifying else None)
-        pred = out["rgb"]
-        loss = _loss(out, images[view], w2c[view], intr[view], step, model, attract, extent, cfg)
-        t1 = time.perf_counter()
-        loss.backward()
-        t2 = time.perf_counter()
-        model.optimizer.step()
-        model.optimizer.zero_grad(set_to_none=True)
-        _after_step(model, out["radii"], extent, cfg)
-        t3 = time.perf_counter()
-
-        with torch.no_grad():
-            mse = float(((pred.detach().clamp(0, 1) - images[view]) ** 2).mean())
-        for k, v in (("step", step), ("loss", float(loss.detach())), ("psnr", losses.psnr_from_mse(mse)), ("count", len(model)),
-                     ("time_forward", t1 - t0), ("time_backward", t2 - t1), ("time_optimizer", t3 - t2)):
-            hist[k].append(v)
-
-        if densifying and step >= cfg.densify_from and step % cfg.densify_every == 0:
-            _density_step(model, step, extent, W, H, gen, hist, cfg)
-        if cfg.opacity_reset_every > 0 and step % cfg.opacity_reset_every == 0 and step <= densify_until:
-            with torch.no_grad():
-                lo = model.params["logit_opacities"]
-                lo.clamp_max_(math.log(0.01 / 0.99))
-        if cfg.eval_every > 0 and step % cfg.eval_every == 0 and step != cfg.iterations:
-            last_test = evaluate(step) or last_test
-        if cfg.checkpoint_dir and cfg.checkpoint_every > 0 and step % cfg.checkpoint_every == 0:
-            _checkpoint(Path(cfg.checkpoint_dir), step, model.to_gaussians(gaussians, max_degree), hist)
-        shown = last_test["psnr"] if last_test else hist["psnr"][-1]
-        progress(step, cfg.iterations, f"loss {hist['loss'][-1]:.4f} psnr {shown:.2f} N {len(model)}")
-
-    evaluate(cfg.iterations)
-    result = model.to_gaussians(gaussians, max_degree)
+        _train_step(run, step, queue.pop(), densifying)
+        _between_steps(run, step, densifying, densify_until, gen, gaussians)
+        shown = run.last_test["psnr"] if run.last_test else run.hist["psnr"][-1]
+        progress(step, cfg.iterations, f"loss {run.hist['loss'][-1]:.4f} psnr {shown:.2f} N {len(run.model)}")
+    run.evaluate(cfg.iterations)
+    if run.views.exposure is not None:
+        run.hist["exposure"] = run.views.exposure_record()
+    result = run.model.to_gaussians(gaussians, run.max_degree)
     if cfg.checkpoint_dir:
-        _checkpoint(Path(cfg.checkpoint_dir), cfg.iterations, result, hist, final=True)
-    return FitResult(result, hist)
+        _checkpoint(Path(cfg.checkpoint_dir), cfg.iterations, result, run.hist, final=True)
+    return FitResult(result, run.hist)
 
 
 def _config_dict(cfg: FitConfig) -> dict:
