@@ -114,7 +114,7 @@ def from_samples(
                            opacity=opacity, sh_degree=sh_degree, default_color=default_color)
 
 
-@node("gaussians.from_mesh_faces", version="1")
+@node("gaussians.from_mesh_faces", version="2")
 def from_mesh_faces(
     mesh: Mesh,
     *,
@@ -125,7 +125,9 @@ def from_mesh_faces(
 ) -> Gaussians:
     """One Gaussian per non-degenerate face (seed §1.4): centroid, frame [edge01, n × edge01, n], σ = [√A/2, √A/2, σ_n].
 
-    Colour: mean of the face's vertex colours, else its part colour, else ``default_color``.
+    Colour: the base-colour texture at the centroid's UV, averaged over the face (mip level of √A) × the
+    part colour, else the mean of the face's vertex colours, else its part colour, else ``default_color``.
+    SH DC from that colour, higher bands zero.
     """
     from splatbridge.nodes.sample.surface import check_mesh, face_colors
 
@@ -135,7 +137,8 @@ def from_mesh_faces(
     frames = tangent_frames(fn[ok], tri[:, 1] - tri[:, 0])
     sig_t = 0.5 * np.sqrt(areas[ok])
     sigmas = np.stack([sig_t, sig_t, np.full(len(ok), normal_scale)], 1)
-    col = face_colors(mesh, ok, np.full((len(ok), 3), 1.0 / 3.0))
+    # the face's colour prefiltered over the face: mip level of the side √A of the face
+    col = face_colors(mesh, ok, np.full((len(ok), 3), 1.0 / 3.0), np.sqrt(areas[ok]))
     col = np.broadcast_to(np.asarray(default_color, np.float64), (len(ok), 3)) if col is None else col
     return gaussians_from_frames(tri.mean(axis=1), frames, sigmas, col, mesh.face_part[ok], opacity=opacity,
                                  sh_degree=sh_degree, part_names=mesh.part_names, units=mesh.units, frame=mesh.frame)

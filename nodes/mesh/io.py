@@ -81,12 +81,16 @@ def _glb_json(path: Path) -> dict | None:
         return None
 
 
-def _load_parts(path: Path):
-    """([(name, vertices, faces, rgb or None, vertex colours or None)] in file order, file frame/units,
-    [scene nodes skipped because they hold no triangle mesh, as "name (type)"])."""
+def _load_parts(path: Path, notes: list[str]):
+    """([(name, vertices, faces, rgb or None, vertex colours or None, uvs or None, texture or None,
+    [unsupported material features])] in file order, [scene nodes skipped because they hold no triangle
+    mesh, as "name (type)"]). Texture conversions (16-bit, palette...) are appended to ``notes``."""
     import trimesh
 
     skipped: list[str] = []
+    from .appearance import gltf_unsupported, mtl_unsupported
+
+    mtl_features = mtl_unsupported(path) if path.suffix.lower() == ".obj" else {}
 
     ext = path.suffix.lower()
     try:
@@ -97,6 +101,7 @@ def _load_parts(path: Path):
     if isinstance(loaded, trimesh.Scene):
         labels, colors, order = {}, {}, {}
         js = _glb_json(path) if ext in (".glb", ".gltf") else None
+        features = gltf_unsupported(js) if js else {}
         if js:  # names, labels and exact colours from the file itself (trimesh rounds colours to uint8)
             for k, nd in enumerate(js.get("nodes", [])):
                 name = nd.get("name")
@@ -118,12 +123,55 @@ def _load_parts(path: Path):
                 continue
             v = trimesh.transform_points(np.asarray(g.vertices, float), T) if len(g.vertices) else np.zeros((0, 3))
             rgb, vc = _colors(g)
-            parts.append((labels.get(node_name, node_name), v, np.asarray(g.faces), colors.get(node_name, rgb), vc))
+            label = labels.get(node_name, node_name)
+            uv, tex = texture_of(g, path, label, notes)
+            if tex is not None and (rgb is None or ext == ".obj"):
+                rgb = [1.0, 1.0, 1.0]  # glTF's default baseColorFactor; OBJ map_Kd replaces Kd
+            feats = features.get(node_name, []) if js else mtl_features.get(_material_name(g), [])
+            parts.append((label, v, np.asarray(g.faces), colors.get(node_name, rgb), vc, uv, tex, feats))
     elif isinstance(loaded, trimesh.Trimesh):
-        parts.append((path.stem, np.asarray(loaded.vertices, float), np.asarray(loaded.faces), *_colors(loaded)))
+        uv, tex = texture_of(loaded, path, path.stem, notes)
+        rgb, vc = _colors(loaded)
+        if tex is not None:
+            rgb, vc = [1.0, 1.0, 1.0], None  # map_Kd replaces Kd (as Blender and trimesh show it)
+        parts.append((path.stem, np.asarray(loaded.vertices, float), np.asarray(loaded.faces), rgb, vc, uv, tex,
+                      mtl_features.get(_material_name(loaded), [])))
     else:
         raise InputError(f"{path}: contains no triangle mesh (trimesh read a {type(loaded).__name__})")
     return parts, skipped
+
+
+def _material_name(g) -> str | None:
+    mat = getattr(g.visual, "material", None)
+    return getattr(mat, "name", None)
+
+
+def texture_of(g, path: Path, part: str, notes: list[str]):
+    """(uvs (V, 2) float32 or None, base-colour texture (H, W, 4) uint8 or None) of a trimesh geometry."""
+    from .appearance import image_rgba
+
+    vis = g.visual
+    if getattr(vis, "kind", None) != "texture":
+        return None, None
+    uv = getattr(vis, "uv", None)
+    mat = getattr(vis, "material", None)
+    img = getattr(mat, "baseColorTexture", None) if mat is not None else None
+    if img is None and mat is not None:
+        img = getattr(mat, "image", None)
+    if uv is None or img is None or len(uv) != len(g.vertices):
+        return None, None
+    return gltf_exact_uvs(uv), image_rgba(img, f"{path}: part '{part}'", notes)
+
+
+def gltf_exact_uvs(uv) -> np.ndarray:
+    """(V, 2) float32 UVs whose v survives glTF's flip (v_file = 1 - v in float32) both ways exactly.
+
+    A v below 0.5 can carry bits that 1 - v cannot hold in float32; it is rounded once here (≤ 1 ulp of
+    1.0, 6e-8) so that load -> export_glb -> load returns identical UVs. UVs a glTF read gives are
+    unchanged by this."""
+    uv = np.asarray(uv, np.float32).copy()
+    uv[:, 1] = (1.0 - (1.0 - uv[:, 1]).astype(np.float32)).astype(np.float32)
+    return uv
 
 
 def _declared_counts(path: Path) -> tuple[int, int] | None:
@@ -221,13 +269,16 @@ def _colors(g):
     return rgb, vc
 
 
-@node("mesh.load", version="1")
+@node("mesh.load", version="2")
 def load(
     *,
     path: InputPath,
     units: Literal["auto", "mm", "cm", "m", "in", "ft"] = "auto",
     scale: Annotated[float, Field(gt=0, description="extra factor applied after the unit conversion")] = 1.0,
     allow_defects: bool = False,
+    missing_textures: Annotated[Literal["error", "warn"], Field(
+        description="a texture or material file the mesh names but that does not exist: error, or warn and "
+                    "load the part untextured")] = "error",
 ) -> Mesh:
     """Read a PLY/OBJ/STL/GLB/glTF/OFF mesh into a validated Mesh (Z-up, millimetres).
 
@@ -241,6 +292,13 @@ def load(
     ``MeshReadWarning`` gives the counts. Degenerate, duplicate faces and non-manifold edges are errors
     unless ``allow_defects`` (then the mesh passes unchanged for a repair node, with a warning).
     Skipped scene nodes without triangles and parts without faces are always warned about.
+
+    Appearance (docs/textures.md): per-vertex UVs and the base-colour texture of each part (glTF
+    ``baseColorTexture`` × ``baseColorFactor``, OBJ ``map_Kd``, which replaces ``Kd``), embedded or external, any size,
+    8- or 16-bit (16-bit is rounded to 8-bit, with a warning); vertex colours. Material features the
+    pipeline does not use (normal / occlusion / emissive / metallic-roughness maps, alpha modes,
+    extensions) are listed per part in ``Mesh.unsupported_material`` and in a warning. A texture or
+    material file that is named but missing is an InputError, or a warning with ``missing_textures=warn``.
     """
     p = Path(path).expanduser()
     ext = p.suffix.lower()
@@ -250,9 +308,17 @@ def load(
         raise InputError(f"{p}: file not found")
     if p.stat().st_size == 0:
         raise InputError(f"{p}: empty file (0 bytes)")
-    parts, skipped = _load_parts(p)
-    dropped: list[str] = []  # elements the file has and the mesh will not: an error unless allow_defects
+    from .appearance import missing_texture_files
+
     notes: list[str] = []  # changes that lose no geometry: always a warning
+    missing = missing_texture_files(p)
+    if missing and missing_textures == "error":
+        raise InputError(f"{p}: names texture / material file(s) that do not exist: {_listed(missing)}; "
+                         "put them beside the mesh or pass missing_textures=warn to load it untextured")
+    if missing:
+        notes.append(f"missing texture / material file(s), loaded untextured: {_listed(missing)}")
+    parts, skipped = _load_parts(p, notes)
+    dropped: list[str] = []  # elements the file has and the mesh will not: an error unless allow_defects
     n_tri = sum(len(q[2]) for q in parts)
     expected, short = _short_faces(p) if ext in (".obj", ".ply") else (None, [])
     if short:
@@ -272,9 +338,9 @@ def load(
         raise InputError(f"{p}: contains no triangles")
     gl = ext in (".glb", ".gltf")
     factor = UNIT_TO_MM["m" if units == "auto" and gl else "mm" if units == "auto" else units] * scale
-    Vs, Fs, FP, names, pcols, vcols = [], [], [], [], [], []
+    Vs, Fs, FP, names, pcols, vcols, uvs, texs, feats = [], [], [], [], [], [], [], [], []
     nv = 0
-    for i, (name, v, f, rgb, vc) in enumerate(parts):
+    for i, (name, v, f, rgb, vc, uv, tex, feat) in enumerate(parts):
         f = np.asarray(f, np.int64)
         if f.ndim != 2 or f.shape[1] != 3:
             raise InputError(f"{p}: part '{name}' has faces of shape {f.shape}, expected (F, 3) triangles")
@@ -282,7 +348,7 @@ def load(
             raise InputError(f"{p}: part '{name}' has face indices in [{f.min()}, {f.max()}] for {len(v)} vertices")
         if ext == ".stl":
             uniq, inv = np.unique(v, axis=0, return_inverse=True)
-            v, f, vc = uniq, inv.reshape(-1)[f], None
+            v, f, vc, uv = uniq, inv.reshape(-1)[f], None, None
         if vc is not None and len(vc) != len(v):
             notes.append(f"part '{name}': ignored {len(vc)} vertex colours for {len(v)} vertices")
             vc = None
@@ -292,6 +358,9 @@ def load(
         names.append(name)
         pcols.append(rgb)
         vcols.append(vc)
+        uvs.append(uv)
+        texs.append(tex)
+        feats.append(feat)
         nv += len(v)
     V = np.concatenate(Vs)
     F = np.concatenate(Fs)
@@ -309,6 +378,7 @@ def load(
             V = V[keep_v]
             starts = np.cumsum([0] + [len(v) for v in Vs])
             vcols = [vc[keep_v[a:b]] if vc is not None else None for vc, a, b in zip(vcols, starts[:-1], starts[1:])]
+            uvs = [uv[keep_v[a:b]] if uv is not None else None for uv, a, b in zip(uvs, starts[:-1], starts[1:])]
             Vs = [v[keep_v[a:b]] for v, a, b in zip(Vs, starts[:-1], starts[1:])]
             if not len(F):
                 raise InputError(f"{p}: every face uses a vertex with NaN or inf coordinates")
@@ -338,13 +408,33 @@ def load(
             names[i] = f"{n}_{seen[n]}"
         else:
             seen[n] = 1
+    unsupported = {n: list(ft) for n, ft in zip(names, feats) if ft}
+    if unsupported:
+        warnings.warn(f"mesh.load: {p}: material features not used (kept in Mesh.unsupported_material): "
+                      + "; ".join(f"{n}: {', '.join(ft)}" for n, ft in unsupported.items()), MeshReadWarning, stacklevel=2)
+    textures, part_textures, vertex_uvs = [], None, None
+    if any(t is not None for t in texs):
+        digests: dict[bytes, int] = {}  # parts sharing one image share one texture
+        part_textures = []
+        for t in texs:
+            if t is None:
+                part_textures.append(-1)
+                continue
+            key = t.shape[:2] + (t.tobytes(),)
+            if key not in digests:
+                digests[key] = len(textures)
+                textures.append(t)
+            part_textures.append(digests[key])
+        vertex_uvs = np.concatenate([uv if uv is not None and t is not None else np.zeros((len(v), 2), np.float32)
+                                     for uv, t, v in zip(uvs, texs, Vs)])
     colors = None
     if any(c is not None for c in vcols) or any(c is not None for c in pcols):
         colors = np.concatenate([
             vc if vc is not None else np.tile(np.array([*(np.asarray(pc if pc else [0.7, 0.7, 0.7]) * 255).round(), 255], np.uint8), (len(v), 1))
             for vc, pc, v in zip(vcols, pcols, Vs)])
     part_colors = [list(map(float, c)) if c is not None else [0.7, 0.7, 0.7] for c in pcols]
-    return Mesh(V, F, None, colors, FP, None, names, part_colors, [], units="mm", frame="z_up")
+    return Mesh(V, F, None, colors, FP, None, names, part_colors, [], units="mm", frame="z_up", vertex_uvs=vertex_uvs,
+                textures=textures, part_textures=part_textures, unsupported_material=unsupported)
 
 
 # ------------------------------------------------------------------------------------------ export
@@ -355,7 +445,8 @@ def _pad4(b: bytes, fill: bytes = b"\0") -> bytes:
 
 
 def glb_bytes(mesh: Mesh) -> bytes:
-    """A binary glTF 2.0 of ``mesh``: one node per part (``o1.N``, extras {label, part}), Y-up metres."""
+    """A binary glTF 2.0 of ``mesh``: one node per part (``o1.N``, extras {label, part}), Y-up metres;
+    textured parts get TEXCOORD_0 and a baseColorTexture (the texture as an embedded PNG)."""
     if len(mesh.faces) == 0:
         raise InputError("mesh.export_glb: the mesh has no faces; refusing to write an empty GLB")
     if mesh.units not in UNIT_TO_MM:
@@ -364,6 +455,8 @@ def glb_bytes(mesh: Mesh) -> bytes:
     rot = _ZUP_TO_YUP if mesh.frame == "z_up" else np.eye(3)
     blob = bytearray()
     views, accessors, nodes, meshes, materials = [], [], [], [], []
+    images, textures = [], []
+    tex_index: dict[int, int] = {}  # Mesh texture -> glTF texture
 
     def add(arr: np.ndarray, comp: int, typ: str, target: int | None, minmax: bool = False) -> int:
         data = np.ascontiguousarray(arr).tobytes()
@@ -386,9 +479,25 @@ def glb_bytes(mesh: Mesh) -> bytes:
         attrs = {"POSITION": add(pos, 5126, "VEC3", 34962, True)}
         if mesh.vertex_normals is not None:
             attrs["NORMAL"] = add((mesh.vertex_normals[used] @ rot.T).astype(np.float32), 5126, "VEC3", 34962)
+        ti = mesh.part_textures[pi] if mesh.part_textures else -1
+        pbr = {}
+        if ti >= 0:
+            # glTF v points down: v_file = 1 - v, exact in float32 for the UVs a glTF read gives (docs/textures.md)
+            uv = mesh.vertex_uvs[used].astype(np.float64)
+            attrs["TEXCOORD_0"] = add(np.stack([uv[:, 0], 1.0 - uv[:, 1]], 1).astype(np.float32), 5126, "VEC2", 34962)
+            if ti not in tex_index:
+                from splatbridge.artifacts.mesh import png_bytes
+
+                png = png_bytes(mesh.textures[ti])
+                views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
+                blob.extend(_pad4(png))
+                images.append({"bufferView": len(views) - 1, "mimeType": "image/png"})
+                textures.append({"source": len(images) - 1, "sampler": 0})
+                tex_index[ti] = len(textures) - 1
+            pbr["baseColorTexture"] = {"index": tex_index[ti]}
         idx = add(inv.reshape(-1).astype(np.uint32), 5125, "SCALAR", 34963)
         rgb = [float(c) for c in colors[pi][:3]]
-        materials.append({"name": label, "pbrMetallicRoughness": {"baseColorFactor": [*rgb, 1.0],
+        materials.append({"name": label, "pbrMetallicRoughness": {"baseColorFactor": [*rgb, 1.0], **pbr,
                                                                   "metallicFactor": 0.0, "roughnessFactor": 0.8}})
         meshes.append({"name": label, "primitives": [{"attributes": attrs, "indices": idx, "material": len(materials) - 1, "mode": 4}]})
         nodes.append({"name": f"o1.{pi + 1}", "mesh": len(meshes) - 1, "extras": {"label": label, "part": pi}})
@@ -400,6 +509,9 @@ def glb_bytes(mesh: Mesh) -> bytes:
         "nodes": nodes, "meshes": meshes, "materials": materials, "accessors": accessors, "bufferViews": views,
         "buffers": [{"byteLength": len(blob)}],
     }
+    if textures:  # REPEAT wrapping (10497), trilinear filtering: what nodes/mesh/texture.py does
+        gltf.update(images=images, textures=textures,
+                    samplers=[{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}])
     js = _pad4(json.dumps(gltf, separators=(",", ":")).encode(), b" ")
     body = struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(blob), 0x004E4942) + bytes(blob)
     return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
@@ -423,14 +535,22 @@ def check_glb(path: Path, mesh: Mesh) -> None:
     lost = [f"{k} ({v})" for k, v in want.items() if got.get(k) != v or k not in scene.graph.nodes_geometry]
     if lost:
         problems.append(f"node names / labels lost: {lost}")
+    n_tex = len({t for pi, t in enumerate(mesh.part_textures or []) if t >= 0 and pi in present})
+    if len(js.get("images", [])) != n_tex:
+        problems.append(f"{len(js.get('images', []))} images written, {n_tex} textures in the mesh")
+    untextured = [nm for nm, g in scene.geometry.items()
+                  if n_tex and getattr(g.visual, "kind", None) == "texture" and getattr(g.visual, "uv", None) is None]
+    if untextured:
+        problems.append(f"UVs lost on {untextured}")
     if problems:
         raise NodeError(f"mesh.export_glb: {path}: " + "; ".join(problems))
 
 
-@node("mesh.export_glb", version="1", always_run=True)
+@node("mesh.export_glb", version="2", always_run=True)
 def export_glb(mesh: Mesh, *, path: str, overwrite: bool = True) -> Mesh:
     """Write ``mesh`` to ``path`` as binary glTF (one node ``o1.N`` per part, label in the node's extras,
-    one material per part colour, Y-up metres per the glTF spec), atomically; re-read it and fail if a
+    one material per part colour with its base-colour texture embedded as PNG, Y-up metres per the glTF
+    spec), atomically; re-read it and fail if a
     part or label is lost. Returns the mesh unchanged so a graph can export and keep going."""
     p = Path(path).expanduser()
     if p.suffix.lower() != ".glb":

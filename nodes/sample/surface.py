@@ -2,6 +2,8 @@
 
 The samplers in this package differ only in *where* they put points; this module turns (face, barycentric)
 pairs into a ``SurfaceSamples`` with normals, part ids, colours and local spacing, the same way for all.
+Colours come from the mesh's texture (UVs interpolated at the barycentrics, prefiltered at the sample
+spacing), else its vertex or part colours: nodes/mesh/texture.py.
 """
 
 from __future__ import annotations
@@ -81,17 +83,14 @@ def points_from_barycentric(mesh: Mesh, face_ids: np.ndarray, bary: np.ndarray) 
     return np.einsum("ni,nij->nj", bary, tri)
 
 
-def face_colors(mesh: Mesh, face_ids: np.ndarray, bary: np.ndarray) -> np.ndarray | None:
-    """(M, 3) float32 colours in [0, 1]: vertex colours interpolated, else the part colour, else None."""
-    if mesh.vertex_colors is not None:
-        vc = mesh.vertex_colors[:, :3].astype(np.float64) / 255.0
-        return np.einsum("ni,nij->nj", bary, vc[mesh.faces[face_ids]]).astype(np.float32)
-    if mesh.part_colors:
-        pc = np.asarray(mesh.part_colors, np.float64).reshape(-1, 3)
-        if len(pc) < len(mesh.part_names):
-            raise InputError(f"Mesh: {len(pc)} part_colors for {len(mesh.part_names)} parts")
-        return pc[mesh.face_part[face_ids]].astype(np.float32)
-    return None
+def face_colors(mesh: Mesh, face_ids: np.ndarray, bary: np.ndarray,
+                spacing: np.ndarray | None = None) -> np.ndarray | None:
+    """(M, 3) float32 colours in [0, 1]: the base-colour texture (read at the mip level of ``spacing``,
+    world units) × part colour on textured parts, else vertex colours interpolated, else the part colour,
+    else None. See nodes/mesh/texture.py."""
+    from splatbridge.nodes.mesh.texture import surface_colors
+
+    return surface_colors(mesh, face_ids, bary, spacing)
 
 
 def local_spacing(points: np.ndarray, part_id: np.ndarray, k: int = SPACING_K) -> np.ndarray:
@@ -138,7 +137,7 @@ def make_samples(mesh: Mesh, face_ids: np.ndarray, bary: np.ndarray, face_normal
     if spacing is None:
         spacing = local_spacing(points, part)
     return SurfaceSamples(points, normals, part, face_ids.astype(np.int32), spacing,
-                          face_colors(mesh, face_ids, bary), list(mesh.part_names), mesh.units, mesh.frame)
+                          face_colors(mesh, face_ids, bary, spacing), list(mesh.part_names), mesh.units, mesh.frame)
 
 
 def drop_degenerate(counts: np.ndarray, areas: np.ndarray) -> np.ndarray:
