@@ -48,11 +48,74 @@ def _cast(mesh: wp.uint64, rot: wp.mat33, eye: wp.vec3, fx: float, fy: float, cx
     return q, d
 
 
+@wp.struct
+class _Textures:
+    """Mip pyramids of all base-colour textures in one flat texel array (see nodes/mesh/texture.py).
+
+    uv: (V,) per-vertex UVs (OpenGL: v up); face_tex: (F,) texture index or -1; face_tpu: (F,) level-0
+    texels per world unit; tex_lvl0 / tex_nlvl: (T,) first row in the level table and level count;
+    lvl_off / lvl_w / lvl_h: (L,) offset into ``texels`` and size of each level."""
+
+    uv: wp.array(dtype=wp.vec2)
+    face_tex: wp.array(dtype=wp.int32)
+    face_tpu: wp.array(dtype=float)
+    tex_lvl0: wp.array(dtype=wp.int32)
+    tex_nlvl: wp.array(dtype=wp.int32)
+    lvl_off: wp.array(dtype=wp.int32)
+    lvl_w: wp.array(dtype=wp.int32)
+    lvl_h: wp.array(dtype=wp.int32)
+    texels: wp.array(dtype=wp.vec3)
+    enabled: int
+
+
+@wp.func
+def _wrap(i: int, n: int):
+    r = i % n
+    if r < 0:
+        r = r + n
+    return r
+
+
+@wp.func
+def _bilinear(tx: _Textures, level: int, u: float, v: float):
+    """Bilinear texel lookup at (u, v), repeat wrapping, texel centres at (i + 0.5) / W."""
+    W = tx.lvl_w[level]
+    H = tx.lvl_h[level]
+    off = tx.lvl_off[level]
+    x = u * float(W) - 0.5
+    y = (1.0 - v) * float(H) - 0.5
+    xf = wp.floor(x)
+    yf = wp.floor(y)
+    ax = x - xf
+    ay = y - yf
+    x0 = _wrap(int(xf), W)
+    y0 = _wrap(int(yf), H)
+    x1 = _wrap(x0 + 1, W)
+    y1 = _wrap(y0 + 1, H)
+    top = tx.texels[off + y0 * W + x0] * (1.0 - ax) + tx.texels[off + y0 * W + x1] * ax
+    bot = tx.texels[off + y1 * W + x0] * (1.0 - ax) + tx.texels[off + y1 * W + x1] * ax
+    return top * (1.0 - ay) + bot * ay
+
+
+@wp.func
+def _texture(tx: _Textures, t: int, u: float, v: float, footprint: float):
+    """Trilinear lookup in texture t at the mip level of ``footprint`` level-0 texels."""
+    lod = wp.log2(wp.max(footprint, 1.0))
+    n = tx.tex_nlvl[t]
+    lod = wp.min(lod, float(n - 1))
+    lo = int(wp.floor(lod))
+    fr = lod - float(lo)
+    hi = wp.min(lo + 1, n - 1)
+    base = tx.tex_lvl0[t]
+    return _bilinear(tx, base + lo, u, v) * (1.0 - fr) + _bilinear(tx, base + hi, u, v) * fr
+
+
 @wp.func
 def _shade(q: wp.MeshQueryRay, d: wp.vec3, tri: wp.array(dtype=wp.int32), vnormal: wp.array(dtype=wp.vec3),
            use_vnormal: int, face_color: wp.array(dtype=wp.vec3), vcolor: wp.array(dtype=wp.vec3), use_vcolor: int,
-           light_mode: int, light_dir: wp.vec3, ambient: float):
-    """(shaded colour, camera-facing world normal) of a hit."""
+           light_mode: int, light_dir: wp.vec3, ambient: float, tx: _Textures, pixel_world: float):
+    """(shaded colour, camera-facing world normal) of a hit. pixel_world: size of one (sub)pixel at unit
+    camera depth in world units, for the texture's mip level."""
     f = q.face
     i0 = tri[3 * f + 0]
     i1 = tri[3 * f + 1]
@@ -71,6 +134,11 @@ def _shade(q: wp.MeshQueryRay, d: wp.vec3, tri: wp.array(dtype=wp.int32), vnorma
     albedo = face_color[f]
     if use_vcolor != 0:
         albedo = q.u * vcolor[i0] + q.v * vcolor[i1] + w * vcolor[i2]
+    if tx.enabled != 0:
+        t = tx.face_tex[f]
+        if t >= 0:  # ray-cast barycentrics are exact on the triangle: perspective-correct UVs
+            uv = q.u * tx.uv[i0] + q.v * tx.uv[i1] + w * tx.uv[i2]
+            albedo = wp.cw_mul(_texture(tx, t, uv[0], uv[1], q.t * pixel_world * tx.face_tpu[f]), face_color[f])
     s = 1.0
     if light_mode == 1:
         s = ambient + (1.0 - ambient) * wp.max(0.0, -wp.dot(n, wp.normalize(d)))
@@ -100,6 +168,7 @@ def _render_kernel(
     light_dir: wp.vec3,
     ambient: float,
     background: wp.vec3,
+    tx: _Textures,
     out_rgb: wp.array(dtype=wp.vec3, ndim=3),
     out_alpha: wp.array(dtype=float, ndim=3),
     out_depth: wp.array(dtype=float, ndim=3),
@@ -121,7 +190,8 @@ def _render_kernel(
     col = wp.vec3(0.0)
     cover = float(0.0)
     if q.result:
-        col, n = _shade(q, d, tri, vnormal, use_vnormal, face_color, vcolor, use_vcolor, light_mode, light_dir, ambient)
+        col, n = _shade(q, d, tri, vnormal, use_vnormal, face_color, vcolor, use_vcolor, light_mode, light_dir, ambient,
+                        tx, 1.0 / fx)
         out_depth[c, y, x] = q.t
         out_normal[c, y, x] = n
         out_part[c, y, x] = face_part[q.face]
@@ -142,7 +212,7 @@ def _render_kernel(
                                float(y) + (float(j) + 0.5) * inv, max_t)
                 if qs.result:
                     cs, ns = _shade(qs, ds, tri, vnormal, use_vnormal, face_color, vcolor, use_vcolor, light_mode,
-                                    light_dir, ambient)
+                                    light_dir, ambient, tx, inv / fx)
                     acc_col = acc_col + cs
                     acc_cover = acc_cover + 1.0
         col = acc_col * (inv * inv)
@@ -195,7 +265,7 @@ def mesh_albedo(mesh: Mesh, color_source: str = "auto") -> tuple[np.ndarray, np.
     """
     F = len(mesh.faces)
     parts = mesh.face_part
-    if color_source in ("auto", "part", "vertex"):
+    if color_source in ("auto", "part", "vertex", "texture"):
         if color_source == "vertex" and mesh.vertex_colors is None:
             raise InputError("render.mesh: color_source='vertex' but the mesh has no vertex_colors")
         if mesh.part_colors is not None:
@@ -226,7 +296,8 @@ class MeshRaycaster:
     face_part : (F,) int. World positions are shifted to the bbox centre before the float32 BVH.
     """
 
-    def __init__(self, vertices, faces, *, vertex_normals=None, face_colors=None, vertex_colors=None, face_part=None):
+    def __init__(self, vertices, faces, *, vertex_normals=None, face_colors=None, vertex_colors=None, face_part=None,
+                 textures=None):
         _ensure_loaded()
         v = np.asarray(vertices, np.float64).reshape(-1, 3)
         f = np.asarray(faces, np.int64).reshape(-1, 3)
@@ -258,12 +329,18 @@ class MeshRaycaster:
         self._vcolor = wp.array(vc, dtype=wp.vec3, device="cpu")
         fp = np.zeros(F, np.int32) if face_part is None else np.asarray(face_part, np.int32).reshape(F)
         self._fpart = wp.array(fp, dtype=wp.int32, device="cpu")
+        self._tx = _texture_struct(textures, F)
 
     @classmethod
     def from_mesh(cls, mesh: Mesh, *, color_source: str = "auto") -> "MeshRaycaster":
         face_colors, vertex_colors = mesh_albedo(mesh, color_source)
+        textures = None
+        if mesh.textured and color_source in ("auto", "texture"):
+            textures = mesh_textures(mesh)
+        elif color_source == "texture":
+            raise InputError("render.mesh: color_source='texture' but the mesh has no base-colour texture")
         return cls(mesh.vertices, mesh.faces, vertex_normals=mesh.vertex_normals, face_colors=face_colors,
-                   vertex_colors=vertex_colors, face_part=mesh.face_part)
+                   vertex_colors=vertex_colors, face_part=mesh.face_part, textures=textures)
 
     def cast(self, origins, directions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """First hits of rays. origins, directions : (N, 3) world (directions need not be unit).
@@ -316,7 +393,7 @@ class MeshRaycaster:
         ]
         shading = [self._tri, self._vnormal, int(self.use_vnormal), self._fcolor, self._vcolor, int(self.use_vcolor),
                    self._fpart, LIGHT_MODES[light], wp.vec3(*ld.astype(np.float32)), float(ambient),
-                   wp.vec3(*np.asarray(background, np.float32).reshape(3))]
+                   wp.vec3(*np.asarray(background, np.float32).reshape(3)), self._tx]
         outs = [wp.empty((C, H, W), dtype=wp.vec3, device="cpu"), wp.empty((C, H, W), dtype=float, device="cpu"),
                 wp.empty((C, H, W), dtype=float, device="cpu"), wp.empty((C, H, W), dtype=wp.vec3, device="cpu"),
                 wp.empty((C, H, W), dtype=wp.int32, device="cpu"), wp.empty((C, H, W), dtype=wp.int32, device="cpu")]
@@ -353,6 +430,55 @@ class MeshRaycaster:
         return {"rgb": rgb, "alpha": alpha, "depth": depth, "normal": normal, "part_id": part, "face_id": face}
 
 
+def mesh_textures(mesh: Mesh) -> dict:
+    """The texture inputs of MeshRaycaster for a textured Mesh: uv (V, 2), face_tex (F,), face_tpu (F,),
+    pyramids [[(H, W, 3) float32 levels]] (nodes/mesh/texture.py)."""
+    from ..mesh.texture import mip_pyramid, texels_per_unit
+
+    face_tex = np.asarray(mesh.part_textures, np.int64)[mesh.face_part]
+    pyramids = [[lv[:, :, :3] for lv in mip_pyramid(t)] for t in mesh.textures]
+    tpu = np.zeros(len(mesh.faces))
+    for t, pyr in enumerate(pyramids):
+        m = np.flatnonzero(face_tex == t)
+        tpu[m] = texels_per_unit(mesh, m, pyr[0].shape[:2])
+    return {"uv": mesh.vertex_uvs, "face_tex": face_tex, "face_tpu": tpu, "pyramids": pyramids}
+
+
+def _texture_struct(textures: dict | None, F: int) -> _Textures:
+    tx = _Textures()
+    i32, f32 = np.int32, np.float32
+    if textures is None:
+        tx.enabled = 0
+        z = wp.zeros(1, dtype=wp.int32, device="cpu")
+        tx.uv, tx.face_tex = wp.zeros(1, dtype=wp.vec2, device="cpu"), z
+        tx.face_tpu = wp.zeros(1, dtype=float, device="cpu")
+        tx.tex_lvl0 = tx.tex_nlvl = tx.lvl_off = tx.lvl_w = tx.lvl_h = z
+        tx.texels = wp.zeros(1, dtype=wp.vec3, device="cpu")
+        return tx
+    lvl0, nlvl, off, ws, hs, chunks = [], [], [], [], [], []
+    total = 0
+    for pyr in textures["pyramids"]:
+        lvl0.append(len(off))
+        nlvl.append(len(pyr))
+        for lv in pyr:
+            off.append(total)
+            hs.append(lv.shape[0])
+            ws.append(lv.shape[1])
+            chunks.append(np.ascontiguousarray(lv, f32).reshape(-1, 3))
+            total += lv.shape[0] * lv.shape[1]
+    if total >= 2 ** 31:
+        raise InputError(f"render.mesh: textures hold {total} texels, more than a 32-bit index reaches")
+    arr = lambda a, dt, wdt: wp.array(np.ascontiguousarray(a, dt), dtype=wdt, device="cpu")  # noqa: E731
+    tx.enabled = 1
+    tx.uv = arr(np.asarray(textures["uv"], f32).reshape(-1, 2), f32, wp.vec2)
+    tx.face_tex = arr(np.asarray(textures["face_tex"]).reshape(F), i32, wp.int32)
+    tx.face_tpu = arr(np.asarray(textures["face_tpu"]).reshape(F), f32, float)
+    tx.tex_lvl0, tx.tex_nlvl = arr(lvl0, i32, wp.int32), arr(nlvl, i32, wp.int32)
+    tx.lvl_off, tx.lvl_w, tx.lvl_h = arr(off, i32, wp.int32), arr(ws, i32, wp.int32), arr(hs, i32, wp.int32)
+    tx.texels = arr(np.concatenate(chunks), f32, wp.vec3)
+    return tx
+
+
 def _split(C: int, H: int, n_tasks: int) -> list[tuple[int, int, int, int]]:
     """(cam0, n_cams, row0, n_rows) launches covering C x H: whole cameras when there are enough, else bands."""
     if n_tasks <= 1:
@@ -374,7 +500,7 @@ def default_light_dir(frame: str) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-@node("render.mesh", version="1")
+@node("render.mesh", version="2")
 def render_mesh(
     mesh: Mesh,
     cameras: Cameras,
@@ -389,7 +515,9 @@ def render_mesh(
         description="world direction towards the light for light=fixed; default up + 0.5 e1 + 0.3 e2 of the "
                     "mesh frame")] = None,
     ambient: Annotated[float, Field(ge=0, le=1, description="ambient fraction of the shading")] = 0.3,
-    color_source: Literal["auto", "vertex", "part", "white"] = "auto",
+    color_source: Annotated[Literal["auto", "texture", "vertex", "part", "white"], Field(
+        description="albedo: auto = base-colour texture where a part has one, else vertex colours, else part "
+                    "colours; texture = require a texture")] = "auto",
     supersample: Annotated[int, Field(ge=1, le=8, description="s x s rays per pixel for anti-aliased RGB/alpha "
                                       "(depth, normal and ids come from the pixel-centre ray)")] = 1,
     threads: Annotated[int, Field(ge=0, le=256, description="worker threads, 0 = one per core; the result does "
@@ -397,7 +525,9 @@ def render_mesh(
 ) -> RenderSet:
     """Ground-truth renders of a mesh: Lambert RGB, alpha, camera-z depth, world normal, part and face ids.
 
-    RGB uses vertex colours, else ``part_colors`` (see ``mesh_albedo``); normals are interpolated vertex
+    RGB uses the base-colour texture (perspective-correct UVs from the ray hit's barycentrics, trilinear
+    mip lookup at the pixel footprint) × part colour on textured parts, else vertex colours, else
+    ``part_colors`` (see ``mesh_albedo``); ``light=none`` gives the unlit albedo image. Normals are interpolated vertex
     normals when the mesh has them, else face normals, always flipped to face the camera. face id goes to
     ``extras["face_id"]``. Conventions: docs/conventions.md.
     """
