@@ -11,9 +11,6 @@ single-threaded and release the GIL), one adjoint buffer per worker.
 from __future__ import annotations
 
 import math
-import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,47 +19,15 @@ import warp as wp
 
 from splatbridge import NodeError
 
+from splatbridge.nodes.render import buffers, threads
+from splatbridge.nodes.render.threads import get_threads, set_threads  # noqa: F401  (one thread count for both rasterisers)
 from . import kernels as K
 
 _DEVICE = "cpu"
-_N_THREADS = max(1, min(int(os.environ.get("SPLATBRIDGE_RASTER_THREADS", os.cpu_count() or 1)), 64))
-_POOL: ThreadPoolExecutor | None = None
-_POOL_LOCK = threading.Lock()
-_MIN_PARALLEL_PAIRS = 20_000  # below this many listed pairs one launch beats waking a second thread
-_CHUNKS_PER_THREAD = 8  # ranges per thread, pulled dynamically: tile cost varies more than its pair count
-
-
-def set_threads(n: int) -> None:
-    """Concurrent compositing launches (default: CPU count, env SPLATBRIDGE_RASTER_THREADS)."""
-    global _N_THREADS, _POOL
-    with _POOL_LOCK:
-        _N_THREADS = max(1, int(n))
-        if _POOL is not None:
-            _POOL.shutdown(wait=True)
-            _POOL = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(max_workers=_N_THREADS, thread_name_prefix="splat-gsplat")
-        return _POOL
-
-
-_NP = {torch.float32: np.float32, torch.int32: np.int32}
-
-
-def _zeros(*shape, dtype=torch.float32) -> torch.Tensor:
-    """Zeros from numpy's calloc (torch.zeros runs an OpenMP region that stalls on a busy machine)."""
-    if 0 in shape:
-        return torch.zeros(shape, dtype=dtype)
-    return torch.from_numpy(np.zeros(shape, dtype=_NP[dtype]))
-
-
-def _wp(t: torch.Tensor, dtype=None):
-    t = t.contiguous()
-    return wp.from_torch(t, dtype=dtype) if dtype is not None else wp.from_torch(t)
+_MIN_PARALLEL_PAIRS = threads.MIN_PARALLEL_PAIRS  # below this many listed pairs one launch beats a second thread
+_CHUNKS_PER_THREAD = threads.CHUNKS_PER_THREAD
+_zeros, _wp = buffers.zeros, buffers.wp_view
+_split, _run_ranges = threads.split, threads.run_ranges
 
 
 @dataclass
@@ -78,21 +43,6 @@ class Bins:
     tile: int
     tiles_x: int
     tiles_y: int
-
-
-def _split(n: int, parts: int) -> list[tuple[int, int]]:
-    bounds = [round(n * j / parts) for j in range(parts + 1)]
-    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-
-def _run_ranges(fn, ranges) -> None:
-    if len(ranges) == 1:
-        fn(*ranges[0])
-        return
-    futures = [_pool().submit(fn, *r) for r in ranges[1:]]
-    fn(*ranges[0])
-    for f in futures:
-        f.result()
 
 
 @torch.no_grad()
@@ -111,7 +61,7 @@ def bin_tiles(means2d: torch.Tensor, radii: torch.Tensor, depths: torch.Tensor, 
     mu = _wp(means2d.reshape(n, 2).float(), wp.vec2)
     rad = _wp(radii.reshape(n, 2).to(torch.int32))
     counts = torch.empty(n, dtype=torch.int32)
-    ranges = _split(n, _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
+    ranges = _split(n, get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
     wc = _wp(counts)
     grid = [tile_size, tiles_x, tiles_y]
     _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mu, rad, *grid], [wc], device=_DEVICE), ranges)
@@ -143,32 +93,7 @@ def bin_tiles(means2d: torch.Tensor, radii: torch.Tensor, depths: torch.Tensor, 
 
 
 def _job_chunks(bins: Bins, parts: int) -> list[tuple[int, int]]:
-    n_jobs = len(bins.starts)
-    if parts <= 1 or n_jobs < 2:
-        return [(0, n_jobs)]
-    cum = np.cumsum((bins.ends.numpy() - bins.starts.numpy()).astype(np.float64) + 8.0)
-    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, parts) / parts).tolist()
-    bounds = sorted({0, n_jobs, *[min(max(int(c), 0), n_jobs) for c in cuts]})
-    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-
-def _run_dynamic(fn, chunks, n_workers: int) -> None:
-    """``fn(worker, a, b)`` over all chunks; workers (0 = the caller) pull the next chunk from a shared iterator."""
-    it = iter(chunks)
-    lock = threading.Lock()
-
-    def worker(j):
-        while True:
-            with lock:
-                r = next(it, None)
-            if r is None:
-                return
-            fn(j, *r)
-
-    futures = [_pool().submit(worker, j) for j in range(1, n_workers)]
-    worker(0)
-    for f in futures:
-        f.result()
+    return threads.split_tiles(bins.starts.numpy(), bins.ends.numpy(), parts)
 
 
 def _groups(t: torch.Tensor, D: int) -> list[torch.Tensor]:
@@ -207,11 +132,11 @@ class _CompositeFn(torch.autograd.Function):
             for ins, outs in launches:  # every group recomputes the same T and ranges; each writes its 4 channels
                 wp.launch(K.composite, b - a, [a, *dims] + ins, outs, device=_DEVICE)
 
-        workers = _N_THREADS if len(bins.ids) >= _MIN_PARALLEL_PAIRS else 1
+        workers = get_threads() if len(bins.ids) >= _MIN_PARALLEL_PAIRS else 1
         chunks = _job_chunks(bins, workers * _CHUNKS_PER_THREAD if workers > 1 else 1)
         workers = min(workers, len(chunks))
         if P:
-            _run_dynamic(run, chunks, workers)
+            threads.run_dynamic(run, chunks, workers)
         ctx.bins, ctx.chunks, ctx.workers = bins, chunks, workers
         ctx.dims = (I, N, D, width, height, has_bg)
         ctx.absgrad_target = absgrad_target
@@ -255,7 +180,7 @@ class _CompositeFn(torch.autograd.Function):
                 wp.launch(K.composite_backward, b - a, [a, *dims] + head + args + scratch[j], outs, device=_DEVICE)
 
         if n and P:
-            _run_dynamic(run, ctx.chunks, nt)
+            threads.run_static(run, ctx.chunks, nt)  # fixed order: same bytes each run
         red = {k: torch.from_numpy(v.numpy().sum(-3 if k == "colors" else 0)) if nt > 1 else
                (v[:, 0] if k == "colors" else v[0]) for k, v in adj.items()}
         v_col = red["colors"].permute(1, 0, 2).reshape(n, 4 * G)[:, :D]
@@ -301,7 +226,7 @@ class _ProjectFn(torch.autograd.Function):
         ctx.settings = settings
         args = ctx.args = _project_args(ins, sh_in, cam, N, settings)
         w_outs = _project_outs(outs)
-        ranges = _split(n, _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
+        ranges = _split(n, get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1)
         if n:
             _run_ranges(lambda a, b: wp.launch(K.project, b - a, [a, *args], w_outs, device=_DEVICE), ranges)
         ctx.ranges, ctx.outs, ctx.dims = ranges, outs, (C, N)

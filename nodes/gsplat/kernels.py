@@ -17,25 +17,13 @@ thread per (image, tile); concurrent launches must not share adjoint buffers (Wa
 
 from __future__ import annotations
 
-import os
-
 import warp as wp
 
-
-def _init_quietly() -> None:
-    """wp.init() without its banner and, from C, the 'no CUDA driver' line (as splatbridge.nodes does)."""
-    wp.config.log_level = wp.LOG_ERROR
-    saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(null, 2)
-        wp.init()
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(null)
+from splatbridge.nodes import _native
+from splatbridge.nodes.render.kernels import _quat_to_mat, tile_ranges  # noqa: F401  (same maths: one home, render.kernels)
 
 
-_init_quietly()
+_native.warp()
 
 ALPHA_THRESHOLD = wp.constant(1.0 / 255.0)  # gsplat ALPHA_THRESHOLD
 ALPHA_MAX = wp.constant(0.999)  # gsplat's α clamp
@@ -96,19 +84,6 @@ def depth_keys(depths: wp.array(dtype=float), radii: wp.array2d(dtype=int), keys
     k = wp.tid()
     keys[k] = wp.where(radii[k, 0] > 0 and radii[k, 1] > 0, depths[k], 3.0e38)
     values[k] = k
-
-
-@wp.kernel
-def tile_ranges(keys: wp.array(dtype=int), count: int, starts: wp.array(dtype=int), ends: wp.array(dtype=int)):
-    k = wp.tid()
-    t = keys[k]
-    if k == 0:
-        starts[t] = 0
-    elif keys[k - 1] != t:
-        starts[t] = k
-        ends[keys[k - 1]] = k
-    if k == count - 1:
-        ends[t] = count
 
 
 @wp.func
@@ -325,20 +300,6 @@ EXTENT_SIGMAS = wp.constant(3.33)
 
 
 @wp.func
-def _rotmat(q: wp.vec4) -> wp.mat33:
-    qn = wp.normalize(q)
-    w = qn[0]
-    x = qn[1]
-    y = qn[2]
-    z = qn[3]
-    return wp.mat33(
-        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
-    )
-
-
-@wp.func
 def _sh_color(sh: wp.array2d(dtype=wp.vec3), i: int, degree: int, d: wp.vec3) -> wp.vec3:
     """Σ_k basis_k(d) sh[i, k] with gsplat's bases (``_eval_sh_bases_fast``), bands 0..degree (≤ 3)."""
     out = 0.2820947917738781 * sh[i, 0]
@@ -395,7 +356,7 @@ def project(
     fy = K[1]
     cx = K[2]
     cy = K[3]
-    Rg = _rotmat(quats[n])
+    Rg = _quat_to_mat(quats[n])
     s = scales[n]
     M = Rg * wp.diag(s)
     cov_c = R * (M * wp.transpose(M)) * wp.transpose(R)

@@ -9,11 +9,6 @@ and release the GIL), each worker with its own gradient buffer (Warp's CPU atomi
 from __future__ import annotations
 
 import math
-import os
-import threading
-import time
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -21,143 +16,26 @@ import warp as wp
 
 from splatbridge import InputError, NodeError
 
+from . import buffers, threads
 from . import kernels as K
 from . import surfel_kernels as SK
 from .reference import add_depth_normal, check_inputs, check_modes
 
 _DEVICE = "cpu"
-_POOL: ThreadPoolExecutor | None = None
-_POOL_LOCK = threading.Lock()
-_N_THREADS = max(1, min(int(os.environ.get("SPLATBRIDGE_RASTER_THREADS", os.cpu_count() or 1)), 64))
 
-
-def set_threads(n: int) -> None:
-    """Number of concurrent compositing launches (default: CPU count, env SPLATBRIDGE_RASTER_THREADS)."""
-    global _N_THREADS, _POOL
-    with _POOL_LOCK:
-        _N_THREADS = max(1, int(n))
-        if _POOL is not None:
-            _POOL.shutdown(wait=True)
-            _POOL = None
-
-
-def get_threads() -> int:
-    return _N_THREADS
+# one home for the thread pool and the tensor<->Warp helpers (shared with gsplat.autograd)
+set_threads, get_threads = threads.set_threads, threads.get_threads
+parallel_log, last_thread_cpu, PARALLEL_LOG_MAX = threads.parallel_log, threads.last_thread_cpu, threads.PARALLEL_LOG_MAX
+_zeros, _wp, _warp_views = buffers.zeros, buffers.wp_view, buffers.wp_views
+_run_ranges, _run_dynamic, _run_static = threads.run_ranges, threads.run_dynamic, threads.run_static
+_split_tiles = threads.split_tiles
+_MIN_PARALLEL_PAIRS, _CHUNKS_PER_THREAD = threads.MIN_PARALLEL_PAIRS, threads.CHUNKS_PER_THREAD
 
 
 def __key_settings__() -> dict:
     """Enters the cache key of every node whose code imports this module (docs/cache.md): the backward's
     per-worker gradient sums, and so fitted values, follow the compositing thread count."""
-    return {"threads": _N_THREADS}
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(max_workers=_N_THREADS, thread_name_prefix="splat-raster")
-        return _POOL
-
-
-def _zeros(*shape, dtype=torch.float32) -> torch.Tensor:
-    """Zero tensor from numpy's calloc: single-threaded and lazy. torch.zeros runs an OpenMP region that
-    stalls for milliseconds on an oversubscribed machine."""
-    if 0 in shape:  # numpy gives empty arrays strides Warp rejects
-        return torch.zeros(shape, dtype=dtype)
-    return torch.from_numpy(np.zeros(shape, dtype=_NP[dtype]))
-
-
-_NP = {torch.float32: np.float32, torch.int32: np.int32, torch.int64: np.int64}
-
-
-def _wp(t: torch.Tensor, dtype=None):
-    return wp.from_torch(t.contiguous(), dtype=dtype) if dtype is not None else wp.from_torch(t.contiguous())
-
-
-# below this many Gaussian-tile pairs one launch is cheaper than waking a second thread
-_MIN_PARALLEL_PAIRS = 20_000
-
-
-_CHUNKS_PER_THREAD = 8  # tile chunks per thread, pulled dynamically: tile cost varies more than its pair count
-
-
-def _split_tiles(starts: torch.Tensor, ends: torch.Tensor, n: int) -> list[tuple[int, int]]:
-    """Cut the tile sequence into up to ``n`` contiguous ranges of about equal listed work."""
-    n_tiles = len(starts)
-    if n <= 1 or n_tiles < 2:
-        return [(0, n_tiles)]
-    cum = np.cumsum((ends.numpy() - starts.numpy()).astype(np.float64) + 8.0)
-    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, n) / n).tolist()
-    bounds = sorted({0, n_tiles, *[min(max(int(c), 0), n_tiles) for c in cuts]})
-    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-
-# CPU seconds each worker spent in the last forward/backward compositing (work balance, for benchmarks)
-last_thread_cpu: dict[str, list[float]] = {"composite": [], "composite_backward": []}
-
-
-def _timed(fn):
-    def run(*args):
-        c0 = time.thread_time()
-        fn(*args)
-        return time.thread_time() - c0
-    return run
-
-
-# (Σ, max) of the workers' CPU seconds of the latest concurrent sections (benchmarks clear it, then read
-# it); bounded, so a long-lived process that renders forever does not grow it
-PARALLEL_LOG_MAX = 4096
-parallel_log: deque[tuple[float, float]] = deque(maxlen=PARALLEL_LOG_MAX)
-
-
-def _run_ranges(fn, ranges):
-    """Run ``fn(a, b)`` for each range, concurrently on the pool when there are several."""
-    if len(ranges) == 1:
-        fn(*ranges[0])
-        return
-    futures = [_pool().submit(_timed(fn), *r) for r in ranges[1:]]  # the calling thread takes the first range
-    cpu = [_timed(fn)(*ranges[0])] + [f.result() for f in futures]
-    parallel_log.append((sum(cpu), max(cpu)))
-
-
-def _run_dynamic(fn, chunks, n_workers: int, record: str) -> None:
-    """``fn(worker, a, b)`` over all chunks; ``n_workers`` threads (worker 0 = the caller) pull the next
-    chunk from a shared iterator, so uneven tiles still finish together."""
-    it = iter(chunks)
-    lock = threading.Lock()
-
-    def worker(j):
-        c0 = time.thread_time()
-        while True:
-            with lock:
-                r = next(it, None)
-            if r is None:
-                return time.thread_time() - c0
-            fn(j, *r)
-
-    futures = [_pool().submit(worker, j) for j in range(1, n_workers)]
-    cpu = [worker(0)] + [f.result() for f in futures]
-    last_thread_cpu[record] = cpu
-    if n_workers > 1:
-        parallel_log.append((sum(cpu), max(cpu)))
-
-
-def _run_static(fn, chunks, n_workers: int, record: str) -> None:
-    """``fn(worker, a, b)`` with chunk i always on worker i mod n_workers, in chunk order: each worker's
-    gradient buffer then sums the same terms in the same order on every run (same bytes for the same thread
-    count, issue 19), which a dynamic pull cannot promise. Chunks are interleaved, so the load still evens out."""
-
-    def worker(j):
-        c0 = time.thread_time()
-        for r in chunks[j::n_workers]:
-            fn(j, *r)
-        return time.thread_time() - c0
-
-    futures = [_pool().submit(worker, j) for j in range(1, n_workers)]
-    cpu = [worker(0)] + [f.result() for f in futures]
-    last_thread_cpu[record] = cpu
-    if n_workers > 1:
-        parallel_log.append((sum(cpu), max(cpu)))
+    return {"threads": threads.get_threads()}
 
 
 class _Projected:
@@ -200,13 +78,6 @@ class _Projected:
         return self._by_id[id(t)]
 
 
-_WP_DT = {(torch.float32, 2): wp.vec2, (torch.float32, 3): wp.vec3}
-
-
-def _warp_views(tensors):
-    return [_wp(t, _WP_DT.get((t.dtype, t.shape[-1] if t.dim() > 1 else 1))) for t in tensors]
-
-
 def _camera_params(w2c: torch.Tensor, intrinsics: torch.Tensor, width, height, degree, near):
     w = w2c.detach().to(torch.float64).cpu()
     R, t = w[:3, :3], w[:3, 3]
@@ -229,7 +100,7 @@ def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, ker
     n = inputs[0].shape[0]
     if n == 0:
         return
-    n_par = _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1
+    n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     ranges = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     if adj_inputs is None:
@@ -261,7 +132,7 @@ def _project_backward(inputs, grads, proj, cam, adj) -> None:
         wp.launch(K.sh_colors, b - a, sh_in + [a], colors_out, adj_inputs=sh_adj + [0], adj_outputs=v_colors,
                   adjoint=True, device=_DEVICE)
 
-    n_par = _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1
+    n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     _run_ranges(run, [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
     grads[0] += v_means_sh
@@ -283,7 +154,7 @@ def _bin(proj: _Projected, width: int, height: int):
     order_n = order[:n].numpy()
     mean2d, conic, cutoff = proj.view(proj.bin_mu), proj.view(proj.conic), proj.view(proj.cutoff)
     counts = torch.empty(n, dtype=torch.int32)
-    n_par = _N_THREADS if n >= _MIN_PARALLEL_PAIRS // 4 else 1
+    n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     g_ranges = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mean2d, conic, cutoff, tiles_x, tiles_y, width,
@@ -361,7 +232,7 @@ class _RasterizeFn(torch.autograd.Function):
         def run(_worker, t0, t1):
             wp.launch(comp, t1 - t0, [t0, tiles_x, width, height] + shared, outs, device=_DEVICE)
 
-        workers = _N_THREADS if total >= _MIN_PARALLEL_PAIRS else 1
+        workers = threads.get_threads() if total >= _MIN_PARALLEL_PAIRS else 1
         chunks = _split_tiles(starts, ends, workers * _CHUNKS_PER_THREAD if workers > 1 else 1)
         workers = min(workers, len(chunks))
         _run_dynamic(run, chunks, workers, "composite")

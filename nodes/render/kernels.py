@@ -32,7 +32,9 @@ import warp as wp
 
 from splatbridge.artifacts import sh
 
-wp.init()
+from .. import _native
+
+_native.warp()
 
 TILE = 16
 

@@ -1,0 +1,66 @@
+"""Torch tensors shared with Warp's CPU device: zero-filled allocation, Warp views, and reused scratch.
+
+Both rasterisers (``render.autograd``, ``gsplat.autograd``) allocate through here. ``zeros`` takes numpy's
+calloc (single-threaded, lazy): ``torch.zeros`` runs an OpenMP region that stalls for milliseconds on an
+oversubscribed machine. ``Scratch`` keeps buffers whose contents never leave a call (per-pixel running
+state of the backward, depth keys of the sort) across calls of the same size, so a fit step does not
+allocate and fault them in again each time.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import torch
+import warp as wp
+
+_NP = {torch.float32: np.float32, torch.int32: np.int32, torch.int64: np.int64}
+_WP_DT = {(torch.float32, 2): wp.vec2, (torch.float32, 3): wp.vec3, (torch.float32, 4): wp.vec4}
+
+
+def zeros(*shape, dtype=torch.float32) -> torch.Tensor:
+    """Zero tensor from numpy's calloc (see the module docstring)."""
+    if 0 in shape:  # numpy gives empty arrays strides Warp rejects
+        return torch.zeros(shape, dtype=dtype)
+    return torch.from_numpy(np.zeros(shape, dtype=_NP[dtype]))
+
+
+def wp_view(t: torch.Tensor, dtype=None):
+    """Warp array sharing ``t``'s memory (made contiguous first), with Warp element type ``dtype``."""
+    t = t.contiguous()
+    return wp.from_torch(t, dtype=dtype) if dtype is not None else wp.from_torch(t)
+
+
+def wp_views(tensors):
+    """Warp views of float/int tensors, vec2/vec3/vec4 by their last dimension when 2-D."""
+    return [wp_view(t, _WP_DT.get((t.dtype, t.shape[-1] if t.dim() > 1 else 1))) for t in tensors]
+
+
+class Scratch:
+    """Per-thread reusable buffers keyed by (name, shape, dtype): ``get`` returns the same tensor (and its
+    Warp view) for the same key, uninitialised. Only for values a call overwrites before reading and never
+    returns: two calls on one thread must not use one buffer at the same time."""
+
+    MAX_BYTES = 256 * 2**20  # kept per thread; larger requests are allocated fresh
+
+    def __init__(self):
+        self._local = threading.local()
+
+    def get(self, name: str, shape: tuple, dtype=torch.float32, wp_dtype=None):
+        store = getattr(self._local, "store", None)
+        if store is None:
+            store = self._local.store = {}
+        key = (name, tuple(shape), dtype, wp_dtype)
+        hit = store.get(key)
+        if hit is None:
+            t = torch.empty(shape, dtype=dtype)
+            hit = (t, wp_view(t, wp_dtype))
+            if t.numel() * t.element_size() <= self.MAX_BYTES:
+                for k in [k for k in store if k[0] == name]:  # one size per name: a new size replaces it
+                    del store[k]
+                store[key] = hit
+        return hit
+
+
+scratch = Scratch()
