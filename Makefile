@@ -34,7 +34,13 @@ $(STAMP): $(LOCK) pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/splatbridge run bridge hydra.run.dir=runs/demo
 
-test: $(STAMP)
+# the Khronos glTF validator the texture tests call, pinned by tests/js/package-lock.json
+JS_TOOLS := tests/js/node_modules/.installed
+$(JS_TOOLS): tests/js/package-lock.json
+	npm ci --prefix tests/js --silent --no-audit --no-fund
+	touch $(JS_TOOLS)
+
+test: $(STAMP) $(JS_TOOLS)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 # peers for the ratios (open3d-cpu, cgal, pyransac3d; gsplat comes with the test extra)
