@@ -23,7 +23,7 @@ def smooth_texture(H=64, W=48):
 
     def f(u, v):
         return np.stack([0.5 + 0.4 * np.sin(2 * np.pi * u), 0.5 + 0.4 * np.cos(2 * np.pi * v),
-                         0.25 + 0.5 * u * (1 - v)], -1)
+                         0.5 + 0.3 * np.sin(2 * np.pi * (u + v))], -1)  # periodic: REPEAT wrap is seamless
 
     jj, ii = np.mgrid[0:H, 0:W]
     u, v = (ii + 0.5) / W, 1.0 - (jj + 0.5) / H
