@@ -104,10 +104,10 @@ class FitConfig(DensityConfig):
                                              "the target recomposited by its mask (RenderSet mask, else alpha)")] = False
     mask_loss: Annotated[float, Field(ge=0, description="weight of L1 between the rendered alpha and the target "
                                       "mask")] = 0.0
-    exposure: Annotated[bool, Field(description="fit a per-image affine colour (3x3 + offset, identity at the "
-                                    "start) on training views, for photos with varying exposure")] = False
-    exposure_reg: Annotated[float, Field(ge=0, description="weight of |A - I|^2 + |b|^2 of each image's colour "
-                                         "map")] = 0.1
+    exposure: Annotated[bool, Field(description="fit a per-image affine colour (per-channel gain + offset, "
+                                    "identity at the start) on training views, for photos with varying exposure")] = False
+    exposure_reg: Annotated[float, Field(ge=0, description="weight of |gain - 1|^2 + |offset|^2 of each image's "
+                                         "colour map")] = 0.01
     from_mesh: Annotated[bool | None, Field(description="the input Gaussians were initialised on the mesh (lower "
                                             "prune threshold); None = when 'mesh' is given or they are bound")] = None
     seed: int = 0
@@ -350,7 +350,7 @@ def _train_step(run: _Run, step: int, view: int, densifying: bool) -> None:
     t2 = time.perf_counter()
     run.model.optimizer.step()
     run.model.optimizer.zero_grad(set_to_none=True)
-    run.views.exposure_step()
+    run.views.exposure_step(run.train_views)
     _after_step(run.model, out["radii"], run.extent, run.cfg)
     t3 = time.perf_counter()
     for k, v in (("step", step), ("loss", float(loss.detach())), ("psnr", _psnr(pred, image)),

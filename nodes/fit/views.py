@@ -6,9 +6,11 @@ the mesh buffers a hybrid fit composites the Gaussians against.
 * random background (3DGS ``--random_background``, done consistently): each step draws a colour b; the
   target is recomposited ``rgb + (b - background)·(1 - mask)`` and the Gaussians are rendered over b, so
   empty space cannot be explained by dark splats. Held-out views use ``background``.
-* exposure (per-image affine colour, as in Mip-NeRF 360 / nerfstudio's appearance): pred' = A_v pred + b_v
-  with A_v (3, 3) = I and b_v = 0 at the start, penalised by ``reg · (|A_v - I|² + |b_v|²)``; held-out
-  views are evaluated without it (it is fitted on training views only).
+* exposure (per-image affine colour, as in Mip-NeRF 360 / nerfstudio's appearance): pred' = a_v ⊙ pred + b_v
+  per channel (a white-balance gain and offset; a full 3x3 matrix trades colour with the splats and drifted
+  in tests), a_v = 1 and b_v = 0 at the start, penalised by ``reg · (|a_v - 1|² + |b_v|²)``, the gains'
+  geometric mean over the training views held at 1; held-out views are evaluated without it (it is
+  fitted on training views only).
 * hybrid: the mesh is rendered once per view (``render.mesh``); its camera-z depth where hit and its
   colour go to the rasteriser's ``mesh_depth`` / ``mesh_rgb`` (UniMGS one pass, docs/rasteriser.md).
 """
@@ -21,7 +23,7 @@ import torch
 from splatbridge.artifacts import Cameras, Mesh, RenderSet
 
 # lr of the exposure matrices and offsets (Adam); the colour map moves slowly against the splats
-EXPOSURE_LR = 1e-3
+EXPOSURE_LR = 2e-2
 
 
 def target_mask(target: RenderSet) -> np.ndarray:
@@ -61,9 +63,11 @@ class TrainViews:
         self.exposure_reg = exposure_reg
         self.exposure = None
         if exposure:
-            self.exposure = {"A": torch.eye(3).repeat(C, 1, 1).requires_grad_(True),
-                             "b": torch.zeros(C, 3).requires_grad_(True)}
-            self.exposure_opt = torch.optim.Adam(list(self.exposure.values()), lr=EXPOSURE_LR, eps=1e-15)
+            # one tensor per view: Adam skips a tensor without a gradient, whereas rows of one shared tensor
+            # would keep moving on their momentum in steps that never saw their view
+            self.exposure = {"a": [torch.ones(3, requires_grad=True) for _ in range(C)],
+                             "b": [torch.zeros(3, requires_grad=True) for _ in range(C)]}
+            self.exposure_opt = torch.optim.Adam(self.exposure["a"] + self.exposure["b"], lr=EXPOSURE_LR, eps=1e-15)
 
     def __len__(self) -> int:
         return len(self.images)
@@ -90,22 +94,30 @@ class TrainViews:
         """Apply view ``view``'s affine colour map (training views; identity when exposure is off)."""
         if self.exposure is None:
             return pred
-        return pred @ self.exposure["A"][view].T + self.exposure["b"][view]
+        return pred * self.exposure["a"][view] + self.exposure["b"][view]
 
     def exposure_penalty(self, view: int) -> torch.Tensor | float:
         if self.exposure is None or self.exposure_reg <= 0:
             return 0.0
-        A, b = self.exposure["A"][view], self.exposure["b"][view]
-        return self.exposure_reg * (((A - torch.eye(3)) ** 2).sum() + (b ** 2).sum())
+        a, b = self.exposure["a"][view], self.exposure["b"][view]
+        return self.exposure_reg * (((a - 1.0) ** 2).sum() + (b ** 2).sum())
 
-    def exposure_step(self) -> None:
-        if self.exposure is not None:
-            self.exposure_opt.step()
-            self.exposure_opt.zero_grad(set_to_none=True)
+    def exposure_step(self, train_views) -> None:
+        """Adam on the colour maps, then the gauge fix: the gains of the training views are divided by
+        their geometric mean per channel (a common gain is the splats' colour, not exposure; without it
+        every gain drifts while the splats' colours settle)."""
+        if self.exposure is None:
+            return
+        self.exposure_opt.step()
+        self.exposure_opt.zero_grad(set_to_none=True)
+        with torch.no_grad():
+            gains = [self.exposure["a"][int(v)] for v in train_views]
+            norm = torch.exp(torch.log(torch.stack(gains).clamp_min(1e-6)).mean(0))
+            for a in gains:
+                a /= norm
 
     def exposure_record(self) -> list | None:
-        """Per view [A row-major (9), b (3)] for the history."""
+        """Per view [gain r, g, b, offset r, g, b] for the history."""
         if self.exposure is None:
             return None
-        A, b = self.exposure["A"].detach().numpy(), self.exposure["b"].detach().numpy()
-        return [list(map(float, A[i].reshape(-1))) + list(map(float, b[i])) for i in range(len(A))]
+        return [[float(x) for x in torch.cat([a, b]).detach()] for a, b in zip(self.exposure["a"], self.exposure["b"])]
