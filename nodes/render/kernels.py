@@ -440,6 +440,21 @@ def _rows_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, y0: int, y1: i
 
 
 @wp.func
+def _cols_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, x0: int, x1: int) -> wp.vec2i:
+    """Pixel columns [c0, c1) of the tile columns [x0, x1) whose centres may lie in dᵀ Q d <= thr."""
+    ex = wp.sqrt(thr * q[2] / det)
+    c0 = wp.max(int(wp.ceil(mu[0] - ex - 0.5 - SPAN_SLACK)), x0)
+    c1 = wp.min(int(wp.floor(mu[0] + ex - 0.5 + SPAN_SLACK)) + 1, x1)
+    return wp.vec2i(c0, c1)
+
+
+@wp.func
+def _bits(a: int, b: int) -> int:
+    """Bits a..b-1 set (0 <= a <= b <= TILE)."""
+    return ((1 << b) - 1) - ((1 << a) - 1)
+
+
+@wp.func
 def _row_span(mu: wp.vec2, q: wp.vec3, thr: float, py: int, x0: int, x1: int) -> wp.vec2i:
     """Pixel columns [c0, c1) of row ``py`` (clipped to [x0, x1)) whose centres may lie in dᵀ Q d <= thr."""
     return _row_span_det(mu, q, q[0] * q[2] - q[1] * q[1], 1.0 / q[0], thr, py, x0, x1)
@@ -477,12 +492,17 @@ def composite(
     normals: wp.array(dtype=wp.vec3), part: wp.array(dtype=int), has_part: int, background: wp.vec3,
     best_w: wp.array(dtype=float),
     occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
-    n_parts: int, part_acc: wp.array(dtype=float),
+    n_parts: int, part_acc: wp.array(dtype=float), row_done: wp.array(dtype=int),
     out_rgb: wp.array(dtype=wp.vec3), out_alpha: wp.array(dtype=float), out_depth: wp.array(dtype=float),
     out_median: wp.array(dtype=float), out_normal: wp.array(dtype=wp.vec3), out_part: wp.array(dtype=int),
     out_T: wp.array(dtype=float), out_last: wp.array(dtype=int),
 ):
     """Front-to-back blending of one tile; per pixel stores final T and the end of its used range.
+
+    Each Gaussian visits the pixel box of its cut-off ellipse in the tile (``_rows_of_det`` × ``_cols_of_det``)
+    and skips pixels outside the ellipse by one Mahalanobis test: cheaper than a per-row span (a sqrt and
+    two roundings per row) at the sizes a fit renders. ``row_done`` (TILE ints per tile, scratch) holds a
+    bit per stopped pixel, so a row whose box pixels have all stopped costs one test.
 
     A pixel that stopped early (T would fall below T_MIN) is marked by a negative out_T until the tile ends.
     The Gaussian's attributes are read once per (Gaussian, tile), not per pixel."""
@@ -505,6 +525,9 @@ def composite(
             out_part[p] = -1
             out_last[p] = start
             best_w[p] = 0.0
+    row0 = tile * TILE
+    for r in range(TILE):
+        row_done[row0 + r] = 0
     n_pix = (x1 - x0) * (y1 - y0)
     n_done = int(0)
     for k in range(start, end):
@@ -520,12 +543,20 @@ def composite(
         pg = part[g]
         thr = cutoff[g] * (1.0 + TILE_MARGIN) + TILE_MARGIN
         det = q[0] * q[2] - q[1] * q[1]
-        inv_a = 1.0 / q[0]
         rows = _rows_of_det(mu, q, det, thr, y0, y1)
+        cols = _cols_of_det(mu, q, det, thr, x0, x1)
+        if cols[1] <= cols[0]:
+            continue
+        cmask = _bits(cols[0] - x0, cols[1] - x0)
         for py in range(rows[0], rows[1]):
-            span = _row_span_det(mu, q, det, inv_a, thr, py, x0, x1)
+            ri = row0 + py - y0
+            if (row_done[ri] & cmask) == cmask:  # every pixel of this row's box has stopped
+                continue
             dy = float(py) + 0.5 - mu[1]
-            for px in range(span[0], span[1]):
+            for px in range(cols[0], cols[1]):
+                maha = _pair_maha(float(px) + 0.5 - mu[0], dy, q)
+                if maha > thr:  # outside the cut-off ellipse (with its margin): α < 1/255
+                    continue
                 p = py * width + px
                 T = out_T[p]
                 if T < 0.0:  # stopped early
@@ -533,12 +564,13 @@ def composite(
                 if occl != 0:
                     if zg > mesh_depth[p]:  # behind the mesh surface at this pixel
                         continue
-                alpha = _pair_alpha(_pair_maha(float(px) + 0.5 - mu[0], dy, q), o)
+                alpha = _pair_alpha(maha, o)
                 if alpha == 0.0:
                     continue
                 next_T = T * (1.0 - alpha)
                 if next_T < T_MIN:
                     out_T[p] = -T
+                    row_done[ri] = row_done[ri] | (1 << (px - x0))
                     n_done += 1
                     continue
                 w = alpha * T
@@ -580,7 +612,7 @@ def composite_backward(
     out_depth: wp.array(dtype=float), out_T: wp.array(dtype=float),
     out_last: wp.array(dtype=int), v_rgb: wp.array(dtype=wp.vec3), v_alpha: wp.array(dtype=float),
     v_depth: wp.array(dtype=float), run_T: wp.array(dtype=float), run_S: wp.array(dtype=float),
-    g_z: wp.array(dtype=float),
+    g_z: wp.array(dtype=float), row_last: wp.array(dtype=int),
     adj_mean2d: wp.array(dtype=wp.vec2), adj_conic: wp.array(dtype=wp.vec3), adj_opacity: wp.array(dtype=float),
     adj_colors: wp.array(dtype=wp.vec3), adj_depth: wp.array(dtype=float),
 ):
@@ -598,9 +630,12 @@ def composite_backward(
     y1 = rect[3]
     start = starts[tile]
     last_max = start
+    row0 = tile * TILE
     for py in range(y0, y1):
+        row_max = start
         for px in range(x0, x1):
             p = py * width + px
+            row_max = wp.max(row_max, out_last[p])
             T = out_T[p]
             acc = 1.0 - T
             gz = float(0.0)
@@ -614,7 +649,8 @@ def composite_backward(
             if occl != 0:
                 bgp = bg_px[p]
             run_S[p] = T * (wp.dot(v_rgb[p], bgp) - g_acc)
-            last_max = wp.max(last_max, out_last[p])
+        row_last[row0 + py - y0] = row_max
+        last_max = wp.max(last_max, row_max)
     for kk in range(last_max - start):
         k = last_max - 1 - kk
         g = gauss_ids[k]
@@ -625,7 +661,6 @@ def composite_backward(
         z = depth[g]
         thr = cutoff[g] * (1.0 + TILE_MARGIN) + TILE_MARGIN
         det = q[0] * q[2] - q[1] * q[1]
-        inv_a = 1.0 / q[0]
         a_mu = wp.vec2(0.0)
         a_q = wp.vec3(0.0)
         a_o = float(0.0)
@@ -633,18 +668,23 @@ def composite_backward(
         a_z = float(0.0)
         touched = int(0)
         rows = _rows_of_det(mu, q, det, thr, y0, y1)
+        cols = _cols_of_det(mu, q, det, thr, x0, x1)
         for py in range(rows[0], rows[1]):
-            span = _row_span_det(mu, q, det, inv_a, thr, py, x0, x1)
+            if k >= row_last[row0 + py - y0]:  # every pixel of the row stopped before k
+                continue
             dy = float(py) + 0.5 - mu[1]
-            for px in range(span[0], span[1]):
+            for px in range(cols[0], cols[1]):
+                dx = float(px) + 0.5 - mu[0]
+                maha = _pair_maha(dx, dy, q)
+                if maha > thr:  # the forward's ellipse test
+                    continue
                 p = py * width + px
                 if k >= out_last[p]:
                     continue
                 if occl != 0:
                     if z > mesh_depth[p]:
                         continue
-                dx = float(px) + 0.5 - mu[0]
-                G = wp.exp(-0.5 * _pair_maha(dx, dy, q))  # the same α as the forward's _pair_alpha, one exp
+                G = wp.exp(-0.5 * maha)  # the same α as the forward's _pair_alpha, one exp
                 alpha = wp.min(ALPHA_MAX, o * G)
                 if alpha < ALPHA_MIN:
                     continue
