@@ -129,13 +129,17 @@ def _project_backward(inputs, grads, proj, cam, adj) -> None:
 
     def run(a, b):
         wp.launch(K.project_backward, b - a, geo_in + [a] + geo_adj, geo_out, device=_DEVICE)
-        wp.launch(K.sh_colors, b - a, sh_in + [a], colors_out, adj_inputs=sh_adj + [0], adj_outputs=v_colors,
-                  adjoint=True, device=_DEVICE)
+        if degree > 0:
+            wp.launch(K.sh_colors, b - a, sh_in + [a], colors_out, adj_inputs=sh_adj + [0], adj_outputs=v_colors,
+                      adjoint=True, device=_DEVICE)
 
     n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     _run_ranges(run, [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
-    grads[0] += v_means_sh
+    if degree > 0:
+        grads[0] += v_means_sh
+    else:  # colour = max(0, C0·f_dc + 0.5): the adjoint Warp would generate, without a launch
+        grads[4][:, 0] += adj["colors"] * torch.tensor(K.SH_C0, dtype=torch.float32) * (proj.colors > 0)
 
 
 def _bin(proj: _Projected, width: int, height: int):

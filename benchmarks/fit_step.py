@@ -1,0 +1,159 @@
+"""One fit step (forward + loss + backward + Adam) of the Warp rasteriser, today against the pre-issue-19 code
+path, in one process; with a profile of where the step goes. Writes benchmarks/results/fit_step.md.
+
+    python benchmarks/fit_step.py           # gearbox, 30k Gaussians, 128², 2 compositing threads (issue 19)
+    python benchmarks/fit_step.py --tiny    # seconds (CI smoke test); writes fit_step_tiny.md
+
+The step is ``benchmarks/fit.py``'s (``_step_scene`` / ``_step_runner``: the trainer's 3DGS loss, absgrad on,
+Adam, torch 1 thread). Legacy = ``nodes/render`` at ``benchmarks/support/legacy_raster.LEGACY_COMMIT``, run
+interleaved (ABBA) with today's on the same Gaussians and views. Reported per path: median wall ms of
+forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
+2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
+slowest worker (``threads.parallel_log``). The profile (1 thread, CPU ms per step) times every Warp launch
+by kernel, the radix sorts, the loss and Adam; the rest is Python and torch glue.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE / "support"))
+
+import fit as fit_bench  # noqa: E402  (benchmarks/fit.py: the step scene and runner)
+import legacy_raster  # noqa: E402
+import warp as wp  # noqa: E402
+
+from splatbridge.nodes.render import autograd as A  # noqa: E402
+from splatbridge.nodes.render import threads  # noqa: E402
+
+FULL = dict(n=30000, views=8, size=128, reps=16, warm=3, profile_steps=8)
+TINY = dict(n=2000, views=2, size=48, reps=2, warm=1, profile_steps=2)
+TARGET_MS = 40.0  # issue 19: fwd + bwd + Adam at 128², 30k Gaussians, 2 threads
+
+
+def _timed_runner(step, log):
+    """Wrap a step: also return the idle 2-core wall estimate from ``log`` (the module's parallel_log)."""
+    def run():
+        if log is not None:
+            log.clear()
+        fwd, bwd, opt, cpu = step()
+        idle = float("nan")
+        if log is not None:
+            par_sum = sum(p[0] for p in log)
+            par_max = sum(p[1] for p in log)
+            idle = max(cpu - par_sum, 0.0) + par_max
+        return fwd, bwd, opt, cpu, idle
+    return run
+
+
+def _profile(step, n_steps: int) -> dict[str, float]:
+    """CPU ms per step by Warp kernel, radix sort, loss and Adam (1 thread: every launch on this thread)."""
+    acc = collections.defaultdict(float)
+    launch, sort = wp.launch, wp.utils.radix_sort_pairs
+    loss_fn, adam = fit_bench.photometric_loss, torch.optim.Adam.step
+
+    def timed(name, fn):
+        def run(*a, **k):
+            t = time.thread_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                acc[name] += time.thread_time() - t
+        return run
+
+    def w_launch(kernel, *a, **k):
+        return timed(kernel.key + (" (adjoint)" if k.get("adjoint") else ""), launch)(kernel, *a, **k)
+
+    total = 0.0
+    wp.launch, wp.utils.radix_sort_pairs = w_launch, timed("radix sort (depth + tile)", sort)
+    fit_bench.photometric_loss = timed("loss (L1 + D-SSIM, torch)", loss_fn)
+    torch.optim.Adam.step = timed("Adam (torch)", adam)
+    try:
+        for _ in range(n_steps):
+            total += step()[3]
+    finally:
+        wp.launch, wp.utils.radix_sort_pairs = launch, sort
+        fit_bench.photometric_loss, torch.optim.Adam.step = loss_fn, adam
+    out = {k: v / n_steps * 1e3 for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
+    out["Python + torch glue (rest)"] = total / n_steps * 1e3 - sum(out.values())
+    out["total CPU per step"] = total / n_steps * 1e3
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
+    ap.add_argument("--threads", type=int, default=2, help="compositing threads")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    P = TINY if args.tiny else FULL
+    out_path = args.out or HERE / "results" / ("fit_step_tiny.md" if args.tiny else "fit_step.md")
+    torch.set_num_threads(1)  # as inside the fit
+    old = legacy_raster.load()
+    A.set_threads(args.threads)
+    old.set_threads(args.threads)
+    load0 = os.getloadavg()[0]
+    init, cams, gt = fit_bench._step_scene(dict(P))
+    runs = {"legacy": _timed_runner(fit_bench._step_runner(init, cams, gt, old.rasterize),
+                                    getattr(old, "parallel_log", None)),
+            "today": _timed_runner(fit_bench._step_runner(init, cams, gt, A.rasterize), threads.parallel_log)}
+    for _ in range(P["warm"]):
+        for f in runs.values():
+            f()
+    res = {k: [] for k in runs}
+    for i in range(P["reps"]):
+        for k in (("legacy", "today") if i % 2 == 0 else ("today", "legacy")):
+            res[k].append(runs[k]())
+    load1 = os.getloadavg()[0]
+    med = {k: np.median(np.asarray(v), 0) * 1e3 for k, v in res.items()}  # fwd, bwd, opt, cpu, idle (ms)
+    tot = {k: float(np.median(np.asarray(v)[:, :3].sum(1))) * 1e3 for k, v in res.items()}
+
+    A.set_threads(1)
+    prof = _profile(fit_bench._step_runner(init, cams, gt, A.rasterize), P["profile_steps"])
+    A.set_threads(args.threads)
+
+    L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''})", "",
+         f"Gearbox (`planetary_gearbox`), {len(init)} Gaussians (seed initialisation), {P['size']}², {P['views']} "
+         f"orbit views, SH degree 0, the trainer's 3DGS loss (0.8 L1 + 0.2 D-SSIM), absgrad on, Adam; "
+         f"{args.threads} compositing threads, torch 1 thread (as in the fit). {P['reps']} steps per path, "
+         f"interleaved ABBA after {P['warm']} warm-up steps; legacy = `nodes/render` at "
+         f"{legacy_raster.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py). Load average {load0:.1f} → "
+         f"{load1:.1f} on {os.cpu_count()} cores: other engineers share the machine, so wall times are inflated; "
+         "CPU times and the idle estimate are the figures to compare.", "",
+         "| path | fwd wall (ms) | bwd wall (ms) | Adam wall (ms) | fwd+bwd+Adam wall (ms) | CPU per step, all "
+         "threads (ms) | idle 2-core estimate (ms) |", "|---|---|---|---|---|---|---|"]
+    for k in runs:
+        f, b, o, c, e = med[k]
+        L.append(f"| {k} | {f:.1f} | {b:.1f} | {o:.1f} | {tot[k]:.1f} | {c:.1f} | "
+                 f"{'-' if np.isnan(e) else f'{e:.1f}'} |")
+    ratio_e = med["legacy"][4] / med["today"][4] if not np.isnan(med["legacy"][4]) else float("nan")
+    L += [f"| **ratio legacy / today** | {med['legacy'][0] / med['today'][0]:.2f}× | "
+          f"{med['legacy'][1] / med['today'][1]:.2f}× | {med['legacy'][2] / med['today'][2]:.2f}× | "
+          f"**{tot['legacy'] / tot['today']:.2f}×** | **{med['legacy'][3] / med['today'][3]:.2f}×** | "
+          f"{'-' if np.isnan(ratio_e) else f'{ratio_e:.2f}×'} |", ""]
+    L += ["Where a step goes (today, 1 thread, CPU ms per step, "
+          f"mean of {P['profile_steps']} steps):", "", "| part | CPU ms |", "|---|---|"]
+    L += [f"| {k} | {v:.2f} |" for k, v in prof.items()]
+    idle = med["today"][4]
+    L += ["", f"Target fwd+bwd+Adam <= {TARGET_MS:.0f} ms on 2 threads: measured wall {tot['today']:.1f} ms under "
+          f"the load above ({'met' if tot['today'] <= TARGET_MS else 'not met'}); idle 2-core estimate "
+          f"{idle:.1f} ms ({'met' if idle <= TARGET_MS else 'not met'}). 1000 steps at the idle estimate: "
+          f"{idle:.1f} s of rasterising + loss + Adam (the demo's fit adds density control, evaluations and I/O).", ""]
+    text = "\n".join(L)
+    print(text)
+    out_path.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
