@@ -282,7 +282,23 @@ def _brep_row(prim, s, mesh, diag) -> dict:
         return {"brep_error": f"{type(exc).__name__}: {exc}"[:120], "brep_seconds": time.perf_counter() - t0}
     return {"brep_chamfer_pct": 100 * e["chamfer_l1"] / diag, "brep_solid": bool(e["is_solid"]),
             "brep_valid": bool(e["is_valid"]), "brep_free_edges": int(b.info.get("free_edges", -1)),
+            "brep_coverage": brep_coverage(b, mesh, BREP_COVER_TAU * diag), "brep_method": b.info.get("method", "fuse"),
             "brep_seconds": time.perf_counter() - t0}
+
+
+BREP_COVER_TAU = 0.005  # a CAD surface point is covered when the B-rep surface is within 0.5 % of the diagonal
+
+
+def brep_coverage(b, mesh, tau: float, n: int = 200000, seed: int = 7) -> float:
+    """Share of the CAD surface area (area-uniform samples of its tessellation) within ``tau`` of the B-rep
+    (sampled 10x denser than the CAD points, so sampling adds ~0.1 % of the diagonal, not ~0.4 %)."""
+    from scipy.spatial import cKDTree
+
+    from splatbridge.nodes.evaluate.primitive_metrics import _shape_points, _tri_points
+
+    P, _ = _shape_points(b.shape, n, seed)
+    Q = _tri_points(mesh.vertices[mesh.faces], n // 10, seed + 1)
+    return float((cKDTree(P).query(Q)[0] < tau).mean())
 
 
 def heldout_report(rows: list[dict], halves: dict, n_samples: int, peers: dict) -> list[str]:
@@ -330,6 +346,18 @@ def heldout_report(rows: list[dict], halves: dict, n_samples: int, peers: dict) 
             for g in gts:
                 tot = sum(v for k, v in conf.items() if k[0] == g)
                 lines.append(f"| {g} | " + " | ".join(f"{conf.get((g, p), 0.0) / tot:.3f}" for p in PRED_ORDER) + " |")
+        br = [r for r in hr if "brep_seconds" in r]
+        if br:
+            ok = [r for r in br if "brep_error" not in r]
+            closed = [r for r in ok if r["brep_solid"] and r["brep_valid"] and r["brep_free_edges"] == 0]
+            lines += ["", f"B-rep ({half}, reverse.brep at defaults): closed valid solids {len(closed)} / {len(br)} "
+                          f"({100 * len(closed) / len(br):.0f} %); mean area coverage "
+                          f"{np.mean([r['brep_coverage'] for r in ok]) if ok else float('nan'):.3f} (CAD area within "
+                          f"{100 * BREP_COVER_TAU:g} % of the diagonal of the B-rep), worst "
+                          f"{min((r['brep_coverage'] for r in ok), default=float('nan')):.3f}; mean B-rep Chamfer "
+                          f"{np.mean([r['brep_chamfer_pct'] for r in ok]) if ok else float('nan'):.3f} % of the diagonal, worst "
+                          f"{max((r['brep_chamfer_pct'] for r in ok), default=float('nan')):.3f} %; "
+                          f"{sum(r['brep_seconds'] for r in br):.1f} s."]
         lines += ["", "| part | method | accuracy | Chamfer % | radius err % | axis err ° | shapes / CAD faces | time s |"
                   + (" B-rep |" if any("brep_seconds" in r for r in hr) else ""),
                   "|---|---|---|---|---|---|---|---|" + ("---|" if any("brep_seconds" in r for r in hr) else "")]
@@ -338,7 +366,8 @@ def heldout_report(rows: list[dict], halves: dict, n_samples: int, peers: dict) 
             if "brep_seconds" in r:
                 b = (f" {r['brep_error']} |" if "brep_error" in r else
                      f" {'solid' if r['brep_solid'] else 'shell'}{', valid' if r['brep_valid'] else ''}, "
-                     f"{r['brep_free_edges']} free edges, Chamfer {r['brep_chamfer_pct']:.3f} % |")
+                     f"{r['brep_free_edges']} free edges, cover {r['brep_coverage']:.3f}, Chamfer {r['brep_chamfer_pct']:.3f} %"
+                     f" ({r['brep_method']}) |")
             lines.append(f"| {r['part']} | {r['method']} | {r['accuracy']:.4f} | {r['chamfer_pct']:.3f} | "
                          f"{_fmt(r['radius_err_pct'])} | {_fmt(r['axis_err_deg'])} | {r['n_shapes']} / {r['n_faces']} | "
                          f"{r['seconds']:.2f} |" + b)
@@ -357,7 +386,8 @@ def main(argv=None) -> int:
                     help="which half of the held-out set to run (tune while developing, never heldout)")
     ap.add_argument("--part-samples", type=int, default=20000, help="samples per held-out part (mesh_samples default)")
     ap.add_argument("--parts", default="", help="comma-separated part indices (overrides --split)")
-    ap.add_argument("--brep", action="store_true", help="also build reverse.brep per held-out part (solid? Chamfer)")
+    ap.add_argument("--brep", action="store_true", help="also build reverse.brep per held-out part (solid? coverage, Chamfer)")
+    ap.add_argument("--no-cgal", action="store_true", help="skip CGAL (B-rep runs: the detection table is then ours only)")
     args = ap.parse_args(argv)
     n = 2000 if args.tiny else args.n
     kinds = ["plane", "cylinder"] if args.tiny else KINDS
@@ -365,6 +395,8 @@ def main(argv=None) -> int:
     pyr_iters = 50 if args.tiny else 300
     peers = {}
     try:
+        if args.no_cgal:
+            raise ImportError("--no-cgal")
         import CGAL.CGAL_Shape_detection  # noqa: F401
         peers["cgal"] = True
     except ImportError:

@@ -244,6 +244,7 @@ class FuseFailed(Exception):
 FUSE_WALL_FACTOR = 40.0
 SEARCH_BUDGETS = 2.0  # the bisection fallback may spend this many per-fuse budgets (CPU) in all
 FUSE_WALL_SLACK_S = 60.0
+CELL_MAX_UNSUPPORTED = 0.25  # a cell solid with more of its area away from the samples falls back to General Fuse
 
 
 _FUSE_CPU = threading.local()  # .spent: CPU seconds of this thread's budgeted (forked) fuses so far
@@ -276,9 +277,10 @@ def _fuse_in_process(faces: list, fuzzy: float):
     return frags, gf.Shape()
 
 
-def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
-    """_fuse_in_process in a forked child limited to ``cpu_budget_s`` CPU seconds (RLIMIT_CPU); the
-    fragments come back through a BRep file, in input order. A crash or an overrun is a FuseFailed."""
+def run_forked(fn, cpu_budget_s: float):
+    """``fn() -> (shape, info: JSON-able dict)`` in a forked child limited to ``cpu_budget_s`` CPU seconds
+    (RLIMIT_CPU); the shape comes back through a BRep file (shared sub-shapes stay shared), the info through
+    JSON. A FuseFailed in the child, a crash or an overrun is a FuseFailed here."""
     import json
     import math
     import os
@@ -289,12 +291,12 @@ def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
 
     from OCP.BRep import BRep_Builder
     from OCP.BRepTools import BRepTools
-    from OCP.TopoDS import TopoDS_Compound, TopoDS_Shape
+    from OCP.TopoDS import TopoDS_Shape
 
     with tempfile.TemporaryDirectory(prefix="splatbridge-fuse-") as tmp:
-        shape_path, status_path = os.path.join(tmp, "fragments.brep"), os.path.join(tmp, "status.json")
+        shape_path, status_path = os.path.join(tmp, "result.brep"), os.path.join(tmp, "status.json")
         pid = os.fork()
-        if pid == 0:  # child: no Python cleanup, no progress events; only the fuse and two files
+        if pid == 0:  # child: no Python cleanup, no progress events; only the work and two files
             code = 1
             try:
                 import faulthandler
@@ -309,14 +311,8 @@ def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
                 lim = max(1, int(math.ceil(cpu_budget_s)))
                 resource.setrlimit(resource.RLIMIT_CPU, (lim, lim + 5))
                 try:
-                    frags, _ = _fuse_in_process(faces, fuzzy)
-                    comp, b = TopoDS_Compound(), BRep_Builder()
-                    b.MakeCompound(comp)
-                    for fl in frags:
-                        for fr in fl:
-                            b.Add(comp, fr)
-                    BRepTools.Write_s(comp, shape_path)
-                    status = {"counts": [len(fl) for fl in frags]}
+                    shape, status = fn()
+                    BRepTools.Write_s(shape, shape_path)
                 except FuseFailed as exc:
                     status = {"failed": str(exc)}
                 with open(status_path, "w") as fh:
@@ -350,6 +346,25 @@ def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
             raise FuseFailed(status["failed"])
         shape = TopoDS_Shape()
         BRepTools.Read_s(shape, shape_path, BRep_Builder())
+    return shape, status
+
+
+def _fuse_forked(faces: list, fuzzy: float, cpu_budget_s: float):
+    """_fuse_in_process in a forked child limited to ``cpu_budget_s`` CPU seconds (run_forked); the
+    fragments come back in input order. A crash or an overrun is a FuseFailed."""
+    from OCP.BRep import BRep_Builder
+    from OCP.TopoDS import TopoDS_Compound
+
+    def work():
+        frags, _ = _fuse_in_process(faces, fuzzy)
+        comp, b = TopoDS_Compound(), BRep_Builder()
+        b.MakeCompound(comp)
+        for fl in frags:
+            for fr in fl:
+                b.Add(comp, fr)
+        return comp, {"counts": [len(fl) for fl in frags]}
+
+    shape, status = run_forked(work, cpu_budget_s)
     flat = _faces_of(shape)
     counts = status["counts"]
     if len(flat) != sum(counts):
@@ -511,8 +526,9 @@ def _fuse_and_sew(faces, trees, items, *, margin, support_distance, min_support,
 
 
 def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, margin: float, support_distance: float,
-             min_support: float, tolerance: float, cpu_budget_s: float | None = None):
-    """Faces with margins, tangent cuts, then General Fuse + fragment selection + sewing, trying a few fuzzy
+             min_support: float, tolerance: float, cpu_budget_s: float | None = None, use_cells: bool = True):
+    """Faces with margins; first the cell complex (cells.cell_brep: closed by construction); when that gives no
+    valid solid, tangent cuts, then General Fuse + fragment selection + sewing, trying a few fuzzy
     values (the first that gives a solid wins); returns (TopoDS shape, info dict)."""
     faces, trees = [], []
     for k, it in enumerate(items):
@@ -522,6 +538,27 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
         except (RuntimeError, ValueError) as exc:  # OCP raises Standard_Failure subclasses of RuntimeError
             raise NodeError(f"reverse.brep: could not build the face of primitive {k} ({it['type']}): {exc}") from None
         trees.append(cKDTree(X))
+    cell_failure, cell_result = "", None
+    if use_cells:  # the cell complex closes by construction; General Fuse + fragment selection is the fallback
+        from . import cells as _cells
+
+        progress(1, 4, "building cells")
+        try:
+            shape, info = _cells.cell_brep_forked(cpu_budget_s, faces, items, points, normals,
+                                                  support_distance=support_distance, tolerance=tolerance,
+                                                  fuzzy=tolerance, margin=margin)
+            info.update(tangent_cuts=0, fuzzy_tried=[tolerance], fuse_failures=[], dropped_primitives=[])
+            off = info["unsupported_area"] / max(info["area"], 1e-300)
+            if info["is_solid"] and off <= CELL_MAX_UNSUPPORTED:
+                progress(4, 4, "done")
+                return shape, info
+            if info["is_solid"] and off <= 2 * CELL_MAX_UNSUPPORTED:  # beyond that it is not this part
+                cell_result = (shape, info)
+                info["why_not_trusted"] = (f"{100 * off:.0f} % of the cell solid's area lies away from the samples "
+                                           f"(over {100 * CELL_MAX_UNSUPPORTED:.0f} %): General Fuse tried first")
+            cell_failure = "cell complex: " + (info["why_not_solid"] or info["why_not_trusted"])
+        except FuseFailed as exc:
+            cell_failure = f"cell complex: {exc}"
     size = 4 * float(np.linalg.norm(points.max(0) - points.min(0))) + 4 * margin
     cuts = tangent_cuts(items, points, normals, 2 * support_distance)
     for k, o, nrm in cuts:
@@ -565,14 +602,21 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
                 dropped = [{"primitive": k, "type": items[k]["type"], "n_inliers": len(items[k]["inliers"]),
                             "why": f"{bad[k]} (fuzzy {fuzzy:.3g}, search of {calls} fuse tries)"} for k in sorted(bad)]
                 break
+    if not attempts and cell_result is not None:
+        progress(4, 4, "done")
+        return cell_result
     if not attempts:
         raise NodeError("reverse.brep: OCP General Fuse of the primitive faces failed at every fuzzy value, and "
                         "on every subset tried: " + "; ".join(failures[:6]))
     # a valid solid if any try gave one, else the valid shell with the fewest free edges
     shape, info, sub = min(attempts, key=lambda a: (not a[1]["is_solid"], not a[1]["is_valid"],
                                                     a[1]["free_edges"] + a[1]["multiple_edges"]))
+    if cell_result is not None and not info["is_solid"]:  # a closed solid, if partly off the samples, beats a shell
+        progress(4, 4, "done")
+        return cell_result
     info["fuzzy_tried"] = [a[1]["fuzzy"] for a in attempts]
-    info["fuse_failures"] = failures
+    info["fuse_failures"] = ([cell_failure] if cell_failure else []) + failures
+    info["method"] = "fuse"
     info["dropped_primitives"] = dropped
     if dropped:
         info["n_primitives"] = len(items)
@@ -583,7 +627,7 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     return shape, info
 
 
-@node("reverse.brep", version="2", requires=("build123d",))
+@node("reverse.brep", version="3", requires=("build123d",))
 def brep(
     primitives: Primitives,
     samples: SurfaceSamples,
@@ -593,6 +637,7 @@ def brep(
     min_support: Annotated[float, Field(gt=0, lt=1, description="share of a fragment's area that must be supported to keep it")] = 0.5,
     tolerance: Annotated[float | None, Field(gt=0, description="fuse and sewing tolerance, scene units; None: 1e-4 of the bbox diagonal")] = None,
     fuse_cpu_budget_s: Annotated[float | None, Field(gt=0, description="CPU seconds one OCP General Fuse may take (it runs in a forked process); over it counts as a failure, and the bisection fallback then has twice this in all, dropping the faces it could not fuse in time; None: unlimited, in-process")] = 30.0,
+    cells: Annotated[bool, Field(description="first build the B-rep as the boundary of the inside cells of the faces' cell complex (closed by construction; nodes/reverse/cells.py), falling back to General Fuse + fragment selection when that gives no valid solid")] = True,
 ) -> BRep:
     """Build an analytic B-rep (one face per primitive region, edges from face/face intersections).
 
@@ -634,6 +679,6 @@ def brep(
     import build123d as bd
 
     shape, info = assemble(primitives.items, P, samples.normals, margin=margin, support_distance=support_distance,
-                           min_support=min_support, tolerance=tol, cpu_budget_s=fuse_cpu_budget_s)
+                           min_support=min_support, tolerance=tol, cpu_budget_s=fuse_cpu_budget_s, use_cells=cells)
     info.update(margin=margin, support_distance=support_distance, tolerance=tol)
     return BRep(bd.Shape.cast(shape), info)

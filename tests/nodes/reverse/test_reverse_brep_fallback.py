@@ -61,7 +61,7 @@ def test_brep_survives_general_fuse_failing_at_every_fuzzy_value(cone_fit, monke
         return real(faces, fuzzy, cpu_budget_s)
 
     monkeypatch.setattr(brep_mod, "general_fuse", fuse)
-    b = brep(prim, samples)
+    b = brep(prim, samples, cells=False)  # the General Fuse path (the cell complex would close it first)
     info = b.info
     assert info["is_valid"] and not info["is_solid"] and info["n_faces"] == 1
     assert info["surface_types"] == ["cone"]
@@ -87,7 +87,7 @@ def test_brep_fails_only_when_no_face_can_be_kept(cone_fit, monkeypatch):
 
     monkeypatch.setattr(brep_mod, "general_fuse", never)  # even a single face (cannot happen with OCP)
     with pytest.raises(NodeError, match="failed at every fuzzy value, and on every subset tried"):
-        brep(prim, samples)
+        brep(prim, samples, cells=False)
 
 
 def test_brep_invalid_input_names_the_input(cone_fit):

@@ -66,6 +66,10 @@ def test_brep_reports_why_not_solid():
     samples = mesh_samples(mesh, n=6000, seed=1)
     prim = primitives(samples, seed=0)
     prim.items = [max(prim.items, key=lambda it: it["n_inliers"])]  # drop the base disk
-    b = brep(prim, samples)
+    b = brep(prim, samples, cells=False)  # General Fuse + fragment selection alone
     assert not b.info["is_solid"]
     assert "open" in b.info["why_not_solid"] and b.info["free_edges"] >= 1
+    # the cell complex turns the samples no primitive holds (the base disk) into a face and closes it
+    c = brep(prim, samples)
+    assert c.info["is_solid"] and c.info["is_valid"] and c.info["free_edges"] == 0, c.info
+    assert c.info["method"] == "cells" and c.info["n_leftover_faces"] >= 1
