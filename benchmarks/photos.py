@@ -1,0 +1,143 @@
+"""Photos benchmark (issue 20): captures rendered by an independent renderer (pyvista / VTK,
+tests/support/captures.py) of a textured L bracket on a textured mat.
+
+Fitting section (this file's ``fitting``): given cameras, 200x200 views, the capture's own train / test
+split (every 8th view held out, never trained on): visual-hull init (``gaussians.from_masks``) ->
+``fit.gaussians`` on the masked photos (object over black, random background, mask loss) -> held-out PSNR,
+fit time; then photos -> mesh: ``extract.tsdf`` of the fitted Gaussians from the photo cameras, Chamfer-L1
+against the part's model as a fraction of its bbox diagonal (``evaluate.mesh``). Tuned on the capture of
+seed TUNE_SEED, reported on seed REPORT_SEED (other textures, other camera jitter); both are printed.
+The SfM section (cameras estimated by ``sfm.colmap``) is the other half of benchmarks/results/photos.md.
+
+    python benchmarks/photos.py            # full: 24 views of 200², both seeds; writes results/photos.md (fitting section)
+    python benchmarks/photos.py --tiny     # seconds-scale smoke run (CI), writes results/photos_tiny.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "tests" / "support"))
+
+TUNE_SEED, REPORT_SEED = 1, 0
+FULL = dict(views=24, size=200, hull=64, iterations=3000, test_every=8, tsdf=160)
+TINY = dict(views=8, size=48, hull=24, iterations=30, test_every=4, tsdf=48)
+FIT = dict(random_background=True, mask_loss=0.1, sh_increase_every=500, densify_from=200, densify_every=200,
+           lr_sh=5e-3)
+TINY_FIT = dict(random_background=True, mask_loss=0.1, densify_from=10, densify_every=10)
+
+
+def _capture(root: Path, cfg: dict, seed: int):
+    import captures
+
+    return captures.make_capture(root, n_views=cfg["views"], width=cfg["size"], height=cfg["size"],
+                                 test_every=cfg["test_every"], seed=seed)
+
+
+def _photos(cap):
+    """The masked photos and their cameras: ``images.load`` on the NeRF layout when the op exists."""
+    from splatbridge.nodes.images import load as images_load  # noqa: F401  (op module of images.load)
+
+    rs = images_load.load(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
+    return rs, rs.cameras
+
+
+def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
+    """One capture: fit with given cameras, held-out PSNR, photos -> mesh Chamfer. Returns the numbers."""
+    import torch
+
+    from splatbridge.artifacts import Mesh
+    from splatbridge.nodes.evaluate.mesh_metrics import evaluate_mesh
+    from splatbridge.nodes.extract.tsdf import tsdf
+    from splatbridge.nodes.fit import FitConfig, fit_gaussians
+    from splatbridge.nodes.gaussians.points import from_masks
+
+    torch.set_num_threads(1)  # the trainer's advice: torch threads fight the rasteriser's Warp threads
+    t0 = time.perf_counter()
+    cap = _capture(workdir / f"capture_{seed}", cfg, seed)
+    t_cap = time.perf_counter() - t0
+    photos, cams = _photos(cap)
+    t1 = time.perf_counter()
+    g0 = from_masks(photos, cams, resolution=cfg["hull"], units="mm")
+    res = fit_gaussians(g0, cams, photos, None, FitConfig(iterations=cfg["iterations"], test_every=cfg["test_every"],
+                                                          seed=0, **fit_kw))
+    t_fit = time.perf_counter() - t1
+    import trimesh
+
+    model = trimesh.load(cap.mesh_path)
+    ref = Mesh(model.vertices, model.faces, units="mm")
+    t2 = time.perf_counter()
+    surface = tsdf(res.gaussians, cams, resolution=cfg["tsdf"])
+    t_tsdf = time.perf_counter() - t2
+    m = evaluate_mesh(surface, ref, n_samples=50_000, quality=False).values
+    test = res.history["test"][-1]
+    held = [int(v) for v in res.history["test_views"]]
+    assert held == [i for i in range(cfg["views"]) if i % cfg["test_every"] == 0] == list(cap.test), (held, cap.test)
+    return {"seed": seed, "views": cfg["views"], "train": len(res.history["train_views"]), "test": len(held),
+            "size": cfg["size"], "init": len(g0), "final": len(res.gaussians), "iterations": cfg["iterations"],
+            "psnr": test["psnr"], "ssim": test["ssim"], "fit_s": t_fit, "capture_s": t_cap, "tsdf_s": t_tsdf,
+            "chamfer_rel": m["chamfer_l1_rel"], "chamfer_mm": m["chamfer_l1"], "fscore": m.get("fscore_0.01", float("nan")),
+            "diag_mm": cap.object_diag}
+
+
+def _section(rows: list[dict], cmd: str) -> str:
+    lines = ["<!-- fitting:begin -->", "### Fitting to photos, given cameras (issue 20 items 3-5)", "",
+             f"`{cmd}` — capture by pyvista (tests/support/captures.py), not by splatbridge; masked photos "
+             "(object over black), the capture's held-out views (every 8th) never trained on; visual-hull init "
+             "(`gaussians.from_masks`), `fit.gaussians` with random background and mask loss, torch threads 1; "
+             "photos → mesh by `extract.tsdf` from the photo cameras, Chamfer-L1 (½(acc+comp), DTU) against the "
+             "part's model. Seed "
+             f"{TUNE_SEED} tuned the settings, seed {REPORT_SEED} is the held-out capture (other textures and camera "
+             "jitter). Targets: held-out PSNR ≥ 28 dB within 10 min, Chamfer ≤ 1 % of the diagonal.", "",
+             "| capture seed | role | views (train/test) | size | Gaussians init → final | steps | held-out PSNR dB | "
+             "SSIM | fit s | Chamfer-L1 mm | Chamfer / diagonal | F@1% |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        role = "tuning" if r["seed"] == TUNE_SEED else "held out"
+        lines.append(f"| {r['seed']} | {role} | {r['train']}/{r['test']} | {r['size']}² | {r['init']} → {r['final']} | "
+                     f"{r['iterations']} | {r['psnr']:.2f} | {r['ssim']:.3f} | {r['fit_s']:.0f} | "
+                     f"{r['chamfer_mm']:.3f} | {100 * r['chamfer_rel']:.2f} % | {r['fscore']:.3f} |")
+    lines += ["", "<!-- fitting:end -->"]
+    return "\n".join(lines) + "\n"
+
+
+def write_section(path: Path, section: str) -> None:
+    """Replace the fitting section of ``path`` (between its markers) or append it; other sections stay."""
+    text = path.read_text() if path.exists() else "## Photos in (issue 20)\n\n"
+    pat = re.compile(r"<!-- fitting:begin -->.*?<!-- fitting:end -->\n?", re.S)
+    text = pat.sub(lambda _: section, text) if pat.search(text) else text.rstrip("\n") + "\n\n" + section
+    path.write_text(text)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--tiny", action="store_true", help="seconds-scale smoke run")
+    ap.add_argument("--seeds", default=None, help="comma-separated capture seeds (default: tuning and held-out)")
+    ap.add_argument("--workdir", default=None, help="where captures are written (default: a temp dir)")
+    args = ap.parse_args()
+    import tempfile
+
+    cfg, fit_kw = (TINY, TINY_FIT) if args.tiny else (FULL, FIT)
+    seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [TUNE_SEED, REPORT_SEED]
+    with tempfile.TemporaryDirectory(prefix="splat_photos_") as tmp:
+        work = Path(args.workdir or tmp)
+        rows = []
+        for s in seeds:
+            r = fitting(cfg, fit_kw, s, work)
+            print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
+            rows.append(r)
+    cmd = "python benchmarks/photos.py" + (" --tiny" if args.tiny else "")
+    write_section(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), _section(rows, cmd))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
