@@ -25,6 +25,8 @@ TINY = {
     "2dgs": {"params": {"n": 3000, "views": 6, "size": 48, "iterations": 20, "test_every": 3, "resolution": 64},
              "nodes": {"fitted": {"params": {"distortion_from": 5, "depth_normal_from": 10}}}},
     "robot_arm_deform": {"params": {"n": 2000, "views": 4, "size": 48}},
+    "textured_asset": {"params": {"asset": str(Path(__file__).parents[1] / "graphs/assets/textured_crate.glb"), "n": 1500,
+                                  "views": 4, "size": 48, "iterations": 20, "test_every": 2}},
     "sweeps/sampler_x_count": {"params": {"n": 1000}},
     "sweeps/ransac_epsilon": {"params": {"n": 4000}},
     "sweeps/extractor_x_views": {"params": {"n": 3000, "views": 4, "size": 48}},
