@@ -342,3 +342,85 @@ def weld(V: np.ndarray, F: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarr
     F2 = inv[F]
     ok = (F2[:, 0] != F2[:, 1]) & (F2[:, 1] != F2[:, 2]) & (F2[:, 0] != F2[:, 2])
     return V[first], F2[ok]
+
+
+def unseen_points(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, w2c: np.ndarray,
+                  intrinsics: np.ndarray, tol: float, alpha_min: float = 0.5) -> np.ndarray:
+    """(N,) bool: points that no view observes, i.e. no depth map holds a sample within ``tol`` (camera z)
+    of the point at the pixel it projects to (out of frame, behind the camera or occluded in every view).
+
+    points : (N, 3) world; depths, alphas : (C, H, W) camera z / alpha; w2c (C, 4, 4) OpenCV;
+    intrinsics (C, 4) [fx, fy, cx, cy], pixel centres at +0.5.
+    """
+    P = np.asarray(points, np.float64)
+    seen = np.zeros(len(P), bool)
+    C, H, W = depths.shape
+    for c in range(C):
+        x = P @ w2c[c, :3, :3].T + w2c[c, :3, 3]
+        z = x[:, 2]
+        ok = z > 0
+        fx, fy, cx, cy = intrinsics[c]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.floor(fx * x[:, 0] / z + cx).astype(np.int64, copy=False)
+            v = np.floor(fy * x[:, 1] / z + cy).astype(np.int64, copy=False)
+        ok &= (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        i = np.flatnonzero(ok & ~seen)
+        d = depths[c, v[i], u[i]]
+        hit = (d > 0) & (alphas[c, v[i], u[i]] >= alpha_min) & (np.abs(d - z[i]) <= tol)
+        seen[i[hit]] = True
+    return ~seen
+
+
+def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, radius: np.ndarray,
+                     chunk: int = 512) -> BrickVolume:
+    """Add oriented points to a TSDF as their own signed distances: each voxel within ``vol.trunc`` of a
+    point along its normal and within ``radius`` of it across (the point's disk, thickened by the
+    truncation) gets ``clamp(n·(x - p) / trunc, -1, 1)`` with weight 1, averaged with what the views gave.
+    Bricks the views never touched are allocated. For surfaces no camera sees (the bore of a bent pipe).
+
+    points, normals : (K, 3) world, unit outward normals; radius : (K,) scene units.
+    """
+    if not len(points):
+        return vol
+    vs, trunc, origin, dims = vol.voxel_size, vol.trunc, vol.origin, vol.dims
+    nb = dims // BRICK
+    reach = np.maximum(trunc, np.asarray(radius, np.float64))
+    k = int(np.ceil(reach.max() / vs))
+    g = np.arange(-k, k + 1)
+    offs = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    keys_l, vals_l = [], []
+    for s in range(0, len(points), chunk):
+        p, n, r = points[s:s + chunk], normals[s:s + chunk], radius[s:s + chunk]
+        q0 = np.floor((p - origin) / vs + 0.5).astype(np.int64)
+        q = q0[:, None, :] + offs[None]  # (k, O, 3) voxel indices
+        d = (origin + q * vs) - p[:, None, :]
+        sd = np.einsum("koi,ki->ko", d, n)
+        tang = np.linalg.norm(d - sd[..., None] * n[:, None, :], axis=2)
+        ok = (np.abs(sd) <= trunc) & (tang <= r[:, None]) & np.all((q >= 0) & (q < dims), axis=2)
+        q = q[ok]
+        keys_l.append((q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2])
+        vals_l.append(np.clip(sd[ok] / trunc, -1.0, 1.0))
+    keys, vals = np.concatenate(keys_l), np.concatenate(vals_l)
+    uk, inv = np.unique(keys, return_inverse=True)
+    ssum = np.bincount(inv, vals)
+    cnt = np.bincount(inv).astype(np.float64)
+    q = np.stack([uk // (dims[1] * dims[2]), (uk // dims[2]) % dims[1], uk % dims[2]], 1)
+    b, loc = q // BRICK, q % BRICK
+    bkey = (b[:, 0] * nb[1] + b[:, 1]) * nb[2] + b[:, 2]
+    bc = vol.brick_coords.astype(np.int64)
+    old = (bc[:, 0] * nb[1] + bc[:, 1]) * nb[2] + bc[:, 2]
+    new = np.setdiff1d(np.unique(bkey), old)
+    if len(new):
+        nc = np.stack([new // (nb[1] * nb[2]), (new // nb[2]) % nb[1], new % nb[2]], 1).astype(np.int32)
+        vol.brick_coords = np.concatenate([vol.brick_coords, nc])
+        shape = (len(new), BRICK, BRICK, BRICK)
+        vol.tsdf = np.concatenate([vol.tsdf, np.ones(shape, np.float32)])
+        vol.weight = np.concatenate([vol.weight, np.zeros(shape, np.float32)])
+        old = np.concatenate([old, new])
+    order = np.argsort(old)
+    bi = order[np.searchsorted(old, bkey, sorter=order)]
+    t = vol.tsdf[bi, loc[:, 0], loc[:, 1], loc[:, 2]].astype(np.float64)
+    w = vol.weight[bi, loc[:, 0], loc[:, 1], loc[:, 2]].astype(np.float64)
+    vol.tsdf[bi, loc[:, 0], loc[:, 1], loc[:, 2]] = ((t * w + ssum) / (w + cnt)).astype(np.float32)
+    vol.weight[bi, loc[:, 0], loc[:, 1], loc[:, 2]] = (w + cnt).astype(np.float32)
+    return vol

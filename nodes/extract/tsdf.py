@@ -12,13 +12,17 @@ from splatbridge.artifacts import Cameras, Gaussians, Mesh
 
 from . import fusion
 from .components import keep_largest
-from .views import check_gaussians, mesh_from, render_maps, scene_box
+from .views import check_gaussians, mesh_from, opacities, render_maps, scene_box, shortest_axes
 
 DEFAULT_VOXEL_FRACTION = 0.004  # 2DGS: voxel 0.004 of a unit-scaled scene; here of the scene-box diagonal
 # Depth maps at 2x the cameras' resolution, ray-disk (surfel) depth: on the tuning parts of
 # benchmarks/extract_defaults.py (issue 18) this took the point-to-surface Chamfer from 0.29-0.34 % of the
 # diagonal (3dgs, 1x) to 0.09-0.14 % (3dgs at 2x: 0.16-0.18 %; surfel at 1x: 0.31-0.40 %, coverage gaps).
 DEFAULT_RENDER_SCALE = 2.0
+# fill_unseen: a Gaussian is unseen when no depth map holds a sample within the truncation distance of its
+# centre; unseen Gaussians with opacity >= this are integrated as oriented points (their own disks).
+UNSEEN_MIN_OPACITY = 0.5
+UNSEEN_DISK_SIGMAS = 2.0  # an unseen Gaussian's disk reaches this many tangent σ (at least 1.5 voxels)
 
 
 def voxel_size_for(lo: np.ndarray, hi: np.ndarray, voxel_size: float | None, resolution: int | None, op: str) -> float:
@@ -33,19 +37,38 @@ def voxel_size_for(lo: np.ndarray, hi: np.ndarray, voxel_size: float | None, res
     return float(DEFAULT_VOXEL_FRACTION * np.linalg.norm(ext))
 
 
+def unseen_disks(gaussians: Gaussians, depth, alpha, w2c, intrinsics, *, trunc: float, voxel: float,
+                 alpha_min: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points, normals, radii) of the opaque Gaussians no view observes (``fusion.unseen_points`` at the
+    truncation distance). normal = the Gaussian's shortest axis as its rotation orients it (gaussians.
+    from_samples: the sample's outward normal; fitting rotates it continuously); radius = 2 tangent σ."""
+    keep = np.flatnonzero(opacities(gaussians) >= UNSEEN_MIN_OPACITY)
+    un = keep[fusion.unseen_points(gaussians.means[keep], depth, alpha, w2c, intrinsics, trunc, alpha_min)]
+    if not len(un):
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    n = shortest_axes(gaussians)[0][un]
+    s = np.sort(np.exp(gaussians.log_scales[un].astype(np.float64)), axis=1)
+    r = np.maximum(UNSEEN_DISK_SIGMAS * s[:, 1], 1.5 * voxel)
+    return gaussians.means[un].astype(np.float64), n, r
+
+
 def fuse_to_mesh(depth, alpha, w2c, intrinsics, lo, hi, *, voxel: float, sdf_trunc_voxels: float,
-                 depth_trunc: float | None, alpha_min: float, keep_components: int, threads: int = 2):
-    """Integrate + marching cubes + keep the largest components; returns (V, F, BrickVolume)."""
+                 depth_trunc: float | None, alpha_min: float, keep_components: int, threads: int = 2,
+                 disks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
+    """Integrate (+ oriented ``disks`` no view saw) + marching cubes + keep the largest components;
+    returns (V, F, BrickVolume)."""
     vol = fusion.integrate(depth, w2c, intrinsics, bbox_min=lo, bbox_max=hi, voxel_size=voxel, alphas=alpha,
                            sdf_trunc_voxels=sdf_trunc_voxels,
                            depth_trunc=float("inf") if depth_trunc is None else depth_trunc,
                            alpha_min=alpha_min, threads=threads)
+    if disks is not None and len(disks[0]):
+        vol = fusion.integrate_points(vol, *disks)
     V, F = fusion.extract_surface(vol)
     V, F = keep_largest(V, F, keep_components)
     return V, F, vol
 
 
-@node("extract.tsdf", version="2", requires=("warp-lang", "scikit-image"))
+@node("extract.tsdf", version="3", requires=("warp-lang", "scikit-image"))
 def tsdf(
     gaussians: Gaussians,
     cameras: Cameras,
@@ -61,11 +84,15 @@ def tsdf(
                                          "cameras' resolution (same poses, finer samples)")] = DEFAULT_RENDER_SCALE,
     alpha_min: Annotated[float, Field(ge=0, le=1, description="pixels with accumulated alpha below this are not integrated")] = 0.5,
     keep_components: Annotated[int, Field(ge=0, description="keep this many largest connected components (2DGS: 50); 0 = all")] = 50,
+    fill_unseen: Annotated[bool, Field(description="integrate opaque Gaussians that no view observes as "
+                                       "oriented disks (surfaces outside every camera's line of sight)")] = True,
 ) -> Mesh:
     """Render depth + alpha per camera, fuse into a sparse bricked TSDF with Warp, marching cubes at 0.
 
     Defaults (issue 18): median depth of the ray-disk intersection (``mode="surfel"``, no centre-depth bias
-    on tilted flat Gaussians), rendered at ``render_scale=2`` x the cameras' resolution.
+    on tilted flat Gaussians), rendered at ``render_scale=2`` x the cameras' resolution; Gaussians that no
+    view observes (``fill_unseen``, e.g. the bore of a bent pipe) are added as oriented disks along their
+    shortest axis, so the mesh covers what the cameras cannot see.
 
     The volume covers the Gaussians' box (3σ-padded) plus the truncation; only 8³ bricks near observed
     depth are allocated, so 512³ fits in memory. Faces get the part id of the nearest Gaussian.
@@ -75,9 +102,11 @@ def tsdf(
     lo, hi = scene_box(gaussians)
     voxel = voxel_size_for(lo, hi, voxel_size, resolution, op)
     maps = render_maps(gaussians, cameras, depth=depth, op=op, mode=mode, scale=render_scale)
+    disks = unseen_disks(gaussians, maps.depth, maps.alpha, maps.w2c, maps.intrinsics, trunc=sdf_trunc_voxels * voxel,
+                         voxel=voxel, alpha_min=alpha_min) if fill_unseen else None
     V, F, _ = fuse_to_mesh(maps.depth, maps.alpha, maps.w2c, maps.intrinsics, lo, hi, voxel=voxel,
                            sdf_trunc_voxels=sdf_trunc_voxels, depth_trunc=depth_trunc, alpha_min=alpha_min,
-                           keep_components=keep_components)
+                           keep_components=keep_components, disks=disks)
     return mesh_from(V, F, gaussians, op, f"no zero crossing in the TSDF (voxel {voxel:.4g}, "
                      f"{int((maps.alpha >= alpha_min).sum())} pixels with alpha >= {alpha_min}); "
                      "check that the cameras see the Gaussians and that alpha_min / depth_trunc are not too strict")
