@@ -20,6 +20,8 @@ class RenderSet(Artifact):
     rgb : (C, H, W, 3) float32 in [0, 1]; alpha : (C, H, W) float32
     depth : (C, H, W) float32 camera z (0 where empty); normal : (C, H, W, 3) float32 world frame
     part_id : (C, H, W) int32 (-1 background); extras: other named (C, H, W[, k]) buffers
+    mask : (C, H, W) float32 in [0, 1] or None: which pixels are the object in a photo (from its alpha or a
+    segmentation); None for renders, where alpha says it. Saved only when set, so older files load unchanged.
     """
 
     kind: ClassVar[str] = "render_set"
@@ -31,12 +33,15 @@ class RenderSet(Artifact):
     cameras: Cameras | None = None
     part_names: list[str] | None = None
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    mask: np.ndarray | None = None
 
     def __post_init__(self):
         self.rgb = np.ascontiguousarray(self.rgb, np.float32)
         if self.rgb.ndim != 4 or self.rgb.shape[-1] != 3:
             raise InputError(f"RenderSet: rgb must be (C, H, W, 3), got {self.rgb.shape}")
         self.alpha = np.ascontiguousarray(self.alpha, np.float32).reshape(self.rgb.shape[:3])
+        if self.mask is not None:
+            self.mask = np.ascontiguousarray(self.mask, np.float32).reshape(self.rgb.shape[:3])
 
     def __len__(self):
         return len(self.rgb)
@@ -50,7 +55,7 @@ class RenderSet(Artifact):
 
         directory = Path(directory)
         arrays = {"rgb": self.rgb, "alpha": self.alpha}
-        for k in ("depth", "normal", "part_id"):
+        for k in ("depth", "normal", "part_id", "mask"):
             if getattr(self, k) is not None:
                 arrays[k] = getattr(self, k)
         for k, a in self.extras.items():
@@ -78,4 +83,4 @@ class RenderSet(Artifact):
         cams = Cameras.load(directory / "cameras") if (directory / "cameras" / "transforms.json").exists() else None
         extras = {k[6:]: v for k, v in a.items() if k.startswith("extra_")}
         return cls(a["rgb"], a["alpha"], a.get("depth"), a.get("normal"), a.get("part_id"), cams,
-                   meta.get("part_names"), extras)
+                   meta.get("part_names"), extras, a.get("mask"))
