@@ -75,18 +75,31 @@ def _profile(step, n_steps: int) -> dict[str, float]:
         return timed(kernel.key + (" (adjoint)" if k.get("adjoint") else ""), launch)(kernel, *a, **k)
 
     total = 0.0
+    fn_cls = A._RasterizeFn
+    r_fwd, r_bwd = fn_cls.forward, fn_cls.backward
     wp.launch, wp.utils.radix_sort_pairs = w_launch, timed("radix sort (depth + tile)", sort)
-    fit_bench.photometric_loss = timed("loss (L1 + D-SSIM, torch)", loss_fn)
+    fit_bench.photometric_loss = timed("loss forward (L1 + D-SSIM, torch)", loss_fn)
     torch.optim.Adam.step = timed("Adam (torch)", adam)
+    fn_cls.forward = staticmethod(timed("rasteriser forward, all", r_fwd))
+    fn_cls.backward = staticmethod(timed("rasteriser backward, all", r_bwd))
     try:
         for _ in range(n_steps):
             total += step()[3]
     finally:
         wp.launch, wp.utils.radix_sort_pairs = launch, sort
         fit_bench.photometric_loss, torch.optim.Adam.step = loss_fn, adam
-    out = {k: v / n_steps * 1e3 for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
-    out["Python + torch glue (rest)"] = total / n_steps * 1e3 - sum(out.values())
-    out["total CPU per step"] = total / n_steps * 1e3
+        fn_cls.forward, fn_cls.backward = staticmethod(r_fwd), staticmethod(r_bwd)
+    ms = {k: v / n_steps * 1e3 for k, v in acc.items()}
+    r_all = ms.pop("rasteriser forward, all") + ms.pop("rasteriser backward, all")
+    trainer = [k for k in ms if "torch" in k]
+    kernels = {k: v for k, v in sorted(ms.items(), key=lambda kv: -kv[1]) if k not in trainer}
+    out = {f"rasteriser: {k}": v for k, v in kernels.items()}
+    out["rasteriser: Python glue, allocation, torch<->Warp views"] = r_all - sum(kernels.values())
+    out["**rasteriser total**"] = r_all
+    out.update({k: ms[k] for k in trainer})
+    out["loss backward, autograd engine, step bookkeeping (rest)"] = total / n_steps * 1e3 - r_all - sum(
+        ms[k] for k in trainer)
+    out["**total CPU per step**"] = total / n_steps * 1e3
     return out
 
 

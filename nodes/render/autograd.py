@@ -302,9 +302,10 @@ class _RasterizeFn(torch.autograd.Function):
             shared.append(buffers.scratch.get("row_last", (len(starts) * K.TILE,), torch.int32)[1])
             comp_bw = K.composite_backward
 
+        worker_outs = [_warp_views([adj[k][j] for k in names]) for j in range(nt)]  # once per worker, not per chunk
+
         def run(j, t0, t1):
-            outs = _warp_views([adj[k][j] for k in names])
-            wp.launch(comp_bw, t1 - t0, [t0, tiles_x, width, height] + shared, outs, device=_DEVICE)
+            wp.launch(comp_bw, t1 - t0, [t0, tiles_x, width, height] + shared, worker_outs[j], device=_DEVICE)
 
         if n and P:
             _run_static(run, ctx.chunks, nt, "composite_backward")

@@ -26,9 +26,30 @@ def zeros(*shape, dtype=torch.float32) -> torch.Tensor:
     return torch.from_numpy(np.zeros(shape, dtype=_NP[dtype]))
 
 
+_SCALAR = {torch.float32: wp.float32, torch.int32: wp.int32, torch.int64: wp.int64, torch.float64: wp.float64}
+
+
 def wp_view(t: torch.Tensor, dtype=None):
-    """Warp array sharing ``t``'s memory (made contiguous first), with Warp element type ``dtype``."""
+    """Warp array sharing ``t``'s memory (made contiguous first), with Warp element type ``dtype``.
+
+    CPU tensors take a direct constructor from the data pointer (~3× cheaper than ``wp.from_torch``, which
+    a fit step called ~80 times); anything else, or a dtype that does not fit, goes through ``from_torch``
+    (and its checks)."""
     t = t.contiguous()
+    scalar = _SCALAR.get(t.dtype)
+    if t.device.type == "cpu" and scalar is not None and t.dim() > 0 and t.numel() > 0:
+        if dtype is None:
+            dtype, shape = scalar, tuple(t.shape)
+        elif wp.types.type_is_matrix(dtype):
+            shape = tuple(t.shape[:-2]) if tuple(t.shape[-2:]) == tuple(dtype._shape_) else None
+        elif wp.types.type_is_vector(dtype):
+            shape = tuple(t.shape[:-1]) if t.shape[-1] == dtype._length_ else None
+        else:
+            shape = tuple(t.shape)
+        if shape and getattr(dtype, "_wp_scalar_type_", dtype) == scalar:
+            a = wp.array(ptr=t.data_ptr(), dtype=dtype, shape=shape, device="cpu", copy=False)
+            a._tensor = t  # keeps the memory alive, as from_torch does
+            return a
     return wp.from_torch(t, dtype=dtype) if dtype is not None else wp.from_torch(t)
 
 
