@@ -22,6 +22,8 @@ class RenderSet(Artifact):
     part_id : (C, H, W) int32 (-1 background); extras: other named (C, H, W[, k]) buffers
     mask : (C, H, W) float32 in [0, 1] or None: which pixels are the object in a photo (from its alpha or a
     segmentation); None for renders, where alpha says it. Saved only when set, so older files load unchanged.
+    info : plain-data notes of the op that made it (``sfm.colmap``: registered/total, reprojection error);
+    extras may also hold non-per-view arrays (``sfm_points`` (P, 3), ``sfm_colors`` (P, 3) of ``sfm.colmap``).
     """
 
     kind: ClassVar[str] = "render_set"
@@ -34,6 +36,7 @@ class RenderSet(Artifact):
     part_names: list[str] | None = None
     extras: dict[str, np.ndarray] = field(default_factory=dict)
     mask: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.rgb = np.ascontiguousarray(self.rgb, np.float32)
@@ -69,6 +72,8 @@ class RenderSet(Artifact):
             Image.fromarray(np.clip(np.round(rgba * 255), 0, 255).astype(np.uint8), "RGBA").save(directory / name)
             files.append(name)
         meta = {"part_names": self.part_names}
+        if self.info:
+            meta["info"] = self.info
         if self.cameras is not None:
             (directory / "cameras").mkdir(exist_ok=True)
             files += ["cameras/" + f for f in self.cameras.save(directory / "cameras")]
@@ -83,4 +88,5 @@ class RenderSet(Artifact):
         cams = Cameras.load(directory / "cameras") if (directory / "cameras" / "transforms.json").exists() else None
         extras = {k[6:]: v for k, v in a.items() if k.startswith("extra_")}
         return cls(a["rgb"], a["alpha"], a.get("depth"), a.get("normal"), a.get("part_id"), cams,
-                   meta.get("part_names"), extras, a.get("mask"))
+                   meta.get("part_names"), extras, a.get("mask"),
+                   meta.get("info") or {})
