@@ -14,6 +14,7 @@ from splatbridge import InputError
 
 from ..diagnose.rules import RULES
 from .methods import Method, find_method, load_methods
+from .sdf_route import sdf_route
 
 SOURCES = ("cad", "mesh", "points", "images", "3dgs")
 TARGETS = ("3dgs", "mesh", "brep", "images")
@@ -182,6 +183,8 @@ def _route_to_mesh(source: str, goal: str) -> Route:
                                       Step("repair.close_holes", "close leftovers")],
                      ["Poisson", "Ball-Pivoting"], ["holes", "non_manifold", "mesh_fragments"], None)
     if source == "images":
+        if (sdf := sdf_route(source, goal, Route, Step, _load(source))) is not None:  # fit.sdf (issue 22)
+            return sdf
         return Route(_load(source) + [_fit("geometry")] + _to_mesh(goal),
                      ["2DGS", "TSDF-3DGS", "NeuS2", "2D-SuGaR"], ["coverage", "holes", "mesh_fragments", "non_manifold"],
                      "gaussians_to_mesh", "Fit first (fit.gaussians with surfels), then run gaussians_to_mesh.")

@@ -223,7 +223,7 @@ methods:
   input: [images]
   output: [sdf, mesh]
   speed_class: medium
-  processing_time: "minutes on a GPU (paper); the seed quotes ~2 h for NeuS-class methods"
+  processing_time: "minutes on a GPU (paper); the seed quotes ~2 h for NeuS-class methods; fit.sdf: minutes on 2 CPU cores at 128², 24 views (benchmarks/results/extract.md, SDF section)"
   rendering_speed: slow
   quality_class: high
   rendering_quality: medium
@@ -233,7 +233,7 @@ methods:
   strengths: [watertight SDF surfaces, handles dynamic sequences]
   weaknesses: [CUDA-only implementation, slow rendering, smooths thin features]
   key_parameters: {mc_resolution: "512"}
-  implemented_by: not implemented
+  implemented_by: fit.sdf
 
 - name: Marching Gaussians
   aliases: [Gaussian opacity level set]

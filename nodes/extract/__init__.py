@@ -7,3 +7,4 @@ _warp()
 _pymeshlab()
 
 from . import delaunay, dmtet, levelset, pivoting, poisson, surfels, tsdf  # noqa: F401  (importing registers the ops)
+from . import marching_cubes  # noqa: F401,E402  (extract.marching_cubes, issue 22)

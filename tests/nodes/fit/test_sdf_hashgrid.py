@@ -8,7 +8,7 @@ from splatbridge.nodes._native import warp as _warp
 
 _warp()
 
-from splatbridge.nodes.fit.sdf.hashgrid import HashGrid  # noqa: E402
+from splatbridge.nodes.fit.sdf_hashgrid import HashGrid  # noqa: E402
 
 # float32 trilinear sums of O(1) features: forward agrees to a few ulps
 FWD_TOL = 1e-5
@@ -121,7 +121,7 @@ def test_table_gradients_match_finite_differences(with_grad):
 
 
 def test_backward_is_deterministic_across_thread_splits():
-    from splatbridge.nodes.fit.sdf import hashgrid
+    from splatbridge.nodes.fit import sdf_hashgrid as hashgrid
 
     hashgrid.set_threads(2)
     g = _grid()

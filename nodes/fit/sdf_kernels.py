@@ -1,6 +1,6 @@
 """Warp CPU kernels of the hash-grid encoding: per point and level, the trilinear features and their
 derivatives d feature / d x (for the Eikonal loss), and the backward that scatters both cotangents into
-the tables. Two features per level (``wp.vec2``). The pure-torch reference is ``hashgrid.HashGrid``.
+the tables. Two features per level (``wp.vec2``). The pure-torch reference is ``sdf_hashgrid.HashGrid``.
 
 Indexing matches the reference exactly: dense ``x + (N+1) (y + (N+1) z)`` where the level fits the table,
 else the uint32 spatial hash ``x ^ y * 2654435761 ^ z * 805459861`` modulo the table size.

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from .hashgrid import HashGrid
+from .sdf_hashgrid import HashGrid
 
 GEO_FEATURES = 15
 S_MAX = 1e4  # inverse standard deviation cap (u units): 1e-4 of the cube, far below a voxel

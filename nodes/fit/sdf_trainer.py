@@ -19,8 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from splatbridge import InputError, progress
 from splatbridge.artifacts import Cameras, Gaussians, RenderSet, Volume
 
-from . import hashgrid
-from .neus import S_MAX, ColorNetwork, SdfNetwork, composite, neus_alpha, segment_sum
+from . import sdf_hashgrid as hashgrid
+from .sdf_neus import S_MAX, ColorNetwork, SdfNetwork, composite, neus_alpha, segment_sum
 
 CUBE_MARGIN = 1.15      # the scene cube's half side = this x the largest half extent of the scene box
 MASK_ALPHA = 0.5        # target alpha above which a pixel counts as object (depth loss, visual hull)

@@ -4,7 +4,7 @@ feature tables, differentiable twice (the Eikonal loss needs d/dx of the SDF, an
 Points are in the unit cube [0, 1]³. Level l has resolution ``N_l = floor(base * b**l)`` with
 ``b = exp(ln(finest / base) / (L - 1))``; a level whose (N_l + 1)³ corners fit the table is indexed
 densely, otherwise by the Instant-NGP spatial hash ``(x * 1) ^ (y * 2654435761) ^ (z * 805459861) mod T``.
-``HashGrid.encode`` runs the Warp kernels (``kernels.py``): features and d features / d x in one pass, a
+``HashGrid.encode`` runs the Warp kernels (``sdf_kernels.py``): features and d features / d x in one pass, a
 hand-written backward into the tables (``_Encode``); ``HashGrid.reference`` is the same encoding in pure
 torch (autograd through indexing), the reference the kernels are tested against.
 """
@@ -148,7 +148,7 @@ class _Encode(torch.autograd.Function):
     def forward(ctx, table, x, grid, with_grad):
         import warp as wp
 
-        from . import kernels as K
+        from . import sdf_kernels as K
 
         P, L = x.shape[0], grid.n_levels
         enc = torch.from_numpy(np.zeros((P, L, 2), np.float32))
@@ -169,7 +169,7 @@ class _Encode(torch.autograd.Function):
     def backward(ctx, v_enc, v_denc):
         import warp as wp
 
-        from . import kernels as K
+        from . import sdf_kernels as K
 
         (x,) = ctx.saved_tensors
         grid, L = ctx.grid, ctx.grid.n_levels
