@@ -552,10 +552,11 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
             if info["is_solid"] and off <= CELL_MAX_UNSUPPORTED:
                 progress(4, 4, "done")
                 return shape, info
-            if info["is_solid"] and off <= 2 * CELL_MAX_UNSUPPORTED:  # beyond that it is not this part
-                cell_result = (shape, info)
+            if info["is_solid"]:
                 info["why_not_trusted"] = (f"{100 * off:.0f} % of the cell solid's area lies away from the samples "
                                            f"(over {100 * CELL_MAX_UNSUPPORTED:.0f} %): General Fuse tried first")
+                if off <= 2 * CELL_MAX_UNSUPPORTED:  # beyond that it is not this part
+                    cell_result = (shape, info)
             cell_failure = "cell complex: " + (info["why_not_solid"] or info["why_not_trusted"])
         except FuseFailed as exc:
             cell_failure = f"cell complex: {exc}"

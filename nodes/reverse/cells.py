@@ -344,7 +344,7 @@ def cell_brep_forked(cpu_budget_s, *args, **kw):
     return _brep.run_forked(lambda: cell_brep(*args, **kw), cpu_budget_s)
 
 
-def seal_faces(items, points, normals, reach, margin):
+def seal_faces(items, points, normals, reach, margin, curved_only: bool = True):
     """Planar faces that seal tangent contacts: where two primitives touch instead of crossing (fillets,
     caps), their grown faces leave a slit or cross at random; a wall in the separating plane of
     ``brep.tangent_cuts`` (through the contact, across both surfaces) closes it. It spans the contact
@@ -355,6 +355,8 @@ def seal_faces(items, points, normals, reach, margin):
     out = []
     cuts = _brep.tangent_cuts(items, points, normals, reach)
     for (a, o, nrm), (b, _, _) in zip(cuts[0::2], cuts[1::2]):
+        if curved_only and "plane" in (items[a]["type"], items[b]["type"]):
+            continue  # a curved face on a plane is grown to cross it instead (make_tangents_cross)
         X = points[np.r_[np.asarray(items[a]["inliers"], np.int64), np.asarray(items[b]["inliers"], np.int64)]]
         near = X[np.abs((X - o) @ nrm) < 2 * reach]
         if len(near) < 3:
