@@ -28,7 +28,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "tests" / "support"))
 
 TUNE_SEED, REPORT_SEED = 1, 0
-FULL = dict(views=24, size=200, hull=64, iterations=3000, test_every=8, tsdf=160)
+FULL = dict(views=24, size=200, hull=64, iterations=2000, test_every=8, tsdf=160)
 TINY = dict(views=8, size=48, hull=24, iterations=30, test_every=4, tsdf=48)
 FIT = dict(random_background=True, mask_loss=0.1, sh_increase_every=500, densify_from=200, densify_every=200,
            lr_sh=5e-3)
@@ -42,12 +42,33 @@ def _capture(root: Path, cfg: dict, seed: int):
                                  test_every=cfg["test_every"], seed=seed)
 
 
-def _photos(cap):
-    """The masked photos and their cameras: ``images.load`` on the NeRF layout when the op exists."""
-    from splatbridge.nodes.images import load as images_load  # noqa: F401  (op module of images.load)
+def _photos(cap) -> tuple:
+    """(RenderSet of the masked photos over black, Cameras, loader name): ``images.load`` on the NeRF layout
+    when the op is registered, else the PNGs read here with the capture's true cameras (same numbers: the
+    capture writes exactly these cameras into its transforms*.json)."""
+    from splatbridge.registry import get_registry
 
-    rs = images_load.load(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
-    return rs, rs.cameras
+    try:
+        spec = get_registry().get("images.load")
+    except Exception:  # noqa: BLE001  (op not there yet: read the files directly)
+        spec = None
+    if spec is not None:
+        rs = spec.fn(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
+        return rs, rs.cameras, "images.load"
+    from PIL import Image
+
+    from splatbridge.artifacts import Cameras, RenderSet
+
+    rgb, alpha = [], []
+    for i, name in enumerate(cap.names):
+        split = "test" if i in cap.test else "train"
+        a = np.asarray(Image.open(cap.root / "nerf" / split / name), np.float32) / 255.0
+        alpha.append(a[..., 3])
+        rgb.append(a[..., :3] * a[..., 3:])
+    C = len(cap.names)
+    cams = Cameras(cap.w2c, np.full(C, cap.fx), np.full(C, cap.fy), np.full(C, cap.cx), np.full(C, cap.cy),
+                   cap.width, cap.height, names=list(cap.names))
+    return RenderSet(np.stack(rgb), np.stack(alpha), cameras=cams), cams, "PNG + true cameras"
 
 
 def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
@@ -64,7 +85,7 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     t0 = time.perf_counter()
     cap = _capture(workdir / f"capture_{seed}", cfg, seed)
     t_cap = time.perf_counter() - t0
-    photos, cams = _photos(cap)
+    photos, cams, loader = _photos(cap)
     t1 = time.perf_counter()
     g0 = from_masks(photos, cams, resolution=cfg["hull"], units="mm")
     res = fit_gaussians(g0, cams, photos, None, FitConfig(iterations=cfg["iterations"], test_every=cfg["test_every"],
@@ -85,7 +106,7 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
             "size": cfg["size"], "init": len(g0), "final": len(res.gaussians), "iterations": cfg["iterations"],
             "psnr": test["psnr"], "ssim": test["ssim"], "fit_s": t_fit, "capture_s": t_cap, "tsdf_s": t_tsdf,
             "chamfer_rel": m["chamfer_l1_rel"], "chamfer_mm": m["chamfer_l1"], "fscore": m.get("fscore_0.01", float("nan")),
-            "diag_mm": cap.object_diag}
+            "diag_mm": cap.object_diag, "loader": loader}
 
 
 def _section(rows: list[dict], cmd: str) -> str:
@@ -97,12 +118,12 @@ def _section(rows: list[dict], cmd: str) -> str:
              "part's model. Seed "
              f"{TUNE_SEED} tuned the settings, seed {REPORT_SEED} is the held-out capture (other textures and camera "
              "jitter). Targets: held-out PSNR ≥ 28 dB within 10 min, Chamfer ≤ 1 % of the diagonal.", "",
-             "| capture seed | role | views (train/test) | size | Gaussians init → final | steps | held-out PSNR dB | "
+             "| capture seed | role | loader | views (train/test) | size | Gaussians init → final | steps | held-out PSNR dB | "
              "SSIM | fit s | Chamfer-L1 mm | Chamfer / diagonal | F@1% |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         role = "tuning" if r["seed"] == TUNE_SEED else "held out"
-        lines.append(f"| {r['seed']} | {role} | {r['train']}/{r['test']} | {r['size']}² | {r['init']} → {r['final']} | "
+        lines.append(f"| {r['seed']} | {role} | {r['loader']} | {r['train']}/{r['test']} | {r['size']}² | {r['init']} → {r['final']} | "
                      f"{r['iterations']} | {r['psnr']:.2f} | {r['ssim']:.3f} | {r['fit_s']:.0f} | "
                      f"{r['chamfer_mm']:.3f} | {100 * r['chamfer_rel']:.2f} % | {r['fscore']:.3f} |")
     lines += ["", "<!-- fitting:end -->"]
