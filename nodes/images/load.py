@@ -126,9 +126,9 @@ def _render_set(rgbs, alphas, cams: Cameras, background) -> RenderSet:
 def _scale(cams: Cameras, factor: int) -> Cameras:
     if factor == 1:
         return cams
-    w, h = cams.width // factor, cams.height // factor
-    sx, sy = w / cams.width, h / cams.height
-    return Cameras(cams.w2c, cams.fx * sx, cams.fy * sy, cams.cx * sx, cams.cy * sy, w, h, cams.names, cams.frame)
+    # the box filter drops the right/bottom remainder, so pixel edges scale by exactly 1/factor
+    w, h, f = cams.width // factor, cams.height // factor, 1.0 / factor
+    return Cameras(cams.w2c, cams.fx * f, cams.fy * f, cams.cx * f, cams.cy * f, w, h, cams.names, cams.frame)
 
 
 def _pick(n: int, split: str, test_every: int) -> list[int]:
@@ -242,12 +242,17 @@ def _load_colmap(path: Path, split: str, test_every: int, factor: int, backgroun
     for cid in sorted(cams_used):
         cam = model.cameras[cid]
         sel = [i for i, im in enumerate(images) if im.camera_id == cid]
-        rgb, alpha = _load_all([files[i] for i in sel], img_dir.parent, (w, h), 1, str(sparse))
+        rgb, alpha = _load_all([files[i] for i in sel], img_dir.parent, (w, h), 1 if cam.distorted else factor,
+                               str(sparse))
         k = cam.intrinsics + [w, h]
         if cam.distorted:
             log.info("images.load: undistorting %d images of camera %d (%s)", len(sel), cid, cam.model)
             rgb, k = _undistort(rgb, cam, [files[i] for i in sel])
             alpha = [None] * len(rgb)
+            if factor > 1:
+                rgb = [_box_downscale(r, factor) for r in rgb]
+        if factor > 1:
+            k = [k[0] / factor, k[1] / factor, k[2] / factor, k[3] / factor, int(k[4]) // factor, int(k[5]) // factor]
         for j, i in enumerate(sel):
             rgbs.append((i, rgb[j], alpha[j], k))
     rgbs.sort(key=lambda t: t[0])
@@ -257,13 +262,7 @@ def _load_colmap(path: Path, split: str, test_every: int, factor: int, backgroun
     W, H = int(k[0, 4]), int(k[0, 5])
     cams = Cameras(np.stack([im.w2c for im in images]), k[:, 0], k[:, 1], k[:, 2], k[:, 3], W, H,
                    [im.name for im in images])
-    rgb_list = [t[1] for t in rgbs]
-    alpha_list = [t[2] for t in rgbs]
-    if factor > 1:
-        rgb_list = [_box_downscale(r, factor) for r in rgb_list]
-        alpha_list = [None if a is None else _box_downscale(a, factor) for a in alpha_list]
-        cams = _scale(cams, factor)
-    return _render_set(rgb_list, alpha_list, cams, background)
+    return _render_set([t[1] for t in rgbs], [t[2] for t in rgbs], cams, background)
 
 
 @node("images.load", version="1")

@@ -329,3 +329,15 @@ if __name__ == "__main__":  # python tests/support/captures.py OUT [n_views] : w
     t0 = time.perf_counter()
     c = make_capture(sys.argv[1], n_views=int(sys.argv[2]) if len(sys.argv) > 2 else 24)
     print(f"{len(c.names)} views {c.width}x{c.height} in {time.perf_counter() - t0:.1f} s -> {c.root}")
+
+
+def session_capture(tmp_path_factory, **kw) -> Capture:
+    """``make_capture(**kw)`` once per test session (and per xdist worker): cached by its arguments under
+    the session's base temp folder, so test files sharing a capture render it once."""
+    key = "capture_" + "_".join(f"{k}-{v}" for k, v in sorted(kw.items()))
+    if key not in _SESSION:
+        _SESSION[key] = make_capture(tmp_path_factory.getbasetemp() / key, **kw)
+    return _SESSION[key]
+
+
+_SESSION: dict[str, Capture] = {}
