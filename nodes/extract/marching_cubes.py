@@ -65,9 +65,11 @@ def marching_cubes(
     V, F, _, _ = _mc(values, lvl, spacing=(voxel,) * 3, allow_degenerate=False)
     V = V.astype(np.float64) + np.asarray(volume.origin, np.float64)
     F = F.astype(np.int64)
-    # orientation: skimage's faces wind with the gradient; make them counter-clockwise from outside
-    signed_volume = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0
-    if (signed_volume < 0) == signed:  # sdf: inside is the low side, the enclosed volume must be positive
+    # orientation: skimage winds faces by the gradient's direction, which differs between sdf (rises
+    # outwards) and density (falls outwards); counter-clockwise from outside = positive enclosed volume
+    centred = V - V.mean(0)
+    signed_volume = np.einsum("ij,ij->i", centred[F[:, 0]], np.cross(centred[F[:, 1]], centred[F[:, 2]])).sum() / 6.0
+    if signed_volume < 0:
         F = F[:, ::-1].copy()
     if keep_components:
         V, F = keep_largest(V, F, keep_components)
