@@ -1,0 +1,97 @@
+"""sfm.colmap on a capture splatbridge did not render (VTK, tests/support/captures.py): registered share, and
+after a Sim(3) alignment (Umeyama, written here) to the true cameras rotation error <= 1 degree and position
+error <= 1 % of the scene size; normalisation (up, centre, known scale); the too-few-registered error."""
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from splatbridge import InputError, NodeError
+from splatbridge.artifacts import RenderSet
+from splatbridge.nodes.images.load import load
+from splatbridge.nodes.sfm.colmap import colmap, points
+
+pytestmark = pytest.mark.slow  # ~45 s on 2 cores: render 20 views, SIFT, matching, mapping
+
+SIZE = dict(n_views=20, width=256, height=192)
+RADIUS_MM = 190.0  # captures.make_capture default orbit radius (jittered ±5 % per view)
+
+
+def captures():
+    name = "splatbridge_test_captures"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / "support" / "captures.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray):
+    """s, R, t minimising |s R src + t - dst|² (Umeyama 1991)."""
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    a, b = src - mu_s, dst - mu_d
+    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ D @ Vt
+    s = np.trace(np.diag(S) @ D) / (a ** 2).sum(1).mean()
+    return s, R, mu_d - s * R @ mu_s
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    cap = captures().session_capture(tmp_path_factory, **SIZE)
+    photos = load(path=str(cap.root / "colmap"), test_every=0)
+    return cap, colmap(photos, camera_distance=RADIUS_MM, max_features=3000)
+
+
+def test_sfm_matches_true_cameras(solved):
+    cap, out = solved
+    info = out.info
+    assert info["registered"] >= 0.8 * info["total"] and info["total"] == len(cap.names)
+    assert 0 < info["mean_reprojection_error_px"] < 1.0
+    idx = [cap.names.index(n) for n in out.cameras.names]
+    est_c2w, true_c2w = out.cameras.c2w, np.linalg.inv(cap.w2c[idx])
+    s, R, t = umeyama(est_c2w[:, :3, 3], true_c2w[:, :3, 3])
+    pos_err = np.linalg.norm((s * (R @ est_c2w[:, :3, 3].T)).T + t - true_c2w[:, :3, 3], axis=1)
+    rot_err = [math.degrees(math.acos(np.clip((np.trace(true_c2w[i, :3, :3].T @ R @ est_c2w[i, :3, :3]) - 1) / 2, -1, 1)))
+               for i in range(len(idx))]
+    assert max(rot_err) <= 1.0, rot_err
+    assert pos_err.max() <= 0.01 * cap.scene_size, (pos_err.max(), cap.scene_size)
+    # normalisation: up is the true +z (a rotation about z only), scale from camera_distance
+    assert math.degrees(math.acos(min(1.0, R[2, 2]))) < 2.0
+    assert abs(s - 1.0) < 0.02  # the true rig's mean distance is RADIUS_MM within its ±5 % jitter's mean
+    centre = np.linalg.norm(est_c2w[:, :3, 3], axis=1).mean()
+    assert abs(centre - RADIUS_MM) < 1e-6
+    # intrinsics: the one shared focal length, undistorted (SIMPLE_RADIAL estimated k1 ~ 0)
+    assert abs(out.cameras.fx[0] - cap.fx) < 0.02 * cap.fx
+
+
+def test_sfm_points_lie_on_the_scene(solved):
+    """Sparse points, mapped into the true frame, lie on the part or the mat (z ~ 0)."""
+    import trimesh
+
+    cap, out = solved
+    sp = points(out)
+    assert len(sp) > 200 and sp.colors is not None and sp.colors.shape == (len(sp), 3)
+    idx = [cap.names.index(n) for n in out.cameras.names]
+    s, R, t = umeyama(out.cameras.c2w[:, :3, 3], np.linalg.inv(cap.w2c[idx])[:, :3, 3])
+    p = (s * (R @ sp.points.T)).T + t
+    mesh = trimesh.load(cap.mesh_path)
+    d_part = np.abs(trimesh.proximity.signed_distance(mesh, p))
+    d = np.minimum(d_part, np.abs(p[:, 2] - captures().MAT_Z))
+    assert np.median(d) < 0.5 and np.mean(d < 2.0) > 0.9, (np.median(d), np.mean(d < 2.0))
+
+
+def test_sfm_too_few_registered_lists_images():
+    rng = np.random.default_rng(0)
+    flat = np.full((4, 64, 64, 3), 0.5, np.float32) + rng.normal(0, 1e-3, (4, 64, 64, 1)).astype(np.float32)
+    with pytest.raises(NodeError, match=r"only 0 of 4 images registered.*r_000.png.*r_003.png"):
+        colmap(RenderSet(flat, np.ones((4, 64, 64))))
+    with pytest.raises(InputError, match="at least 3"):
+        colmap(RenderSet(flat[:2], np.ones((2, 64, 64))))
