@@ -29,6 +29,7 @@ $(STAMP): $(LOCK) pyproject.toml
 	$(PY) $(PIP_LOCKED) -r $(LOCK)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(PY) -m pip check
+	$(VENV)/bin/splatbridge nodes --refresh > /dev/null  # the op manifest (validate/explain import no method)
 	touch $(STAMP)
 
 demo: $(STAMP)

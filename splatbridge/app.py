@@ -40,7 +40,8 @@ def _job(cfg) -> dict:
 
     from .cache import Cache
     from .graph import validate
-    from .registry import get_registry
+    from . import registry as _registry
+    from .manifest import registry as manifest_registry
     from .runner import run_graph
 
     settings = OmegaConf.to_container(cfg.splatbridge, resolve=True)
@@ -55,7 +56,10 @@ def _job(cfg) -> dict:
 
         lines = _line_index(Path(source).read_text())
     try:
-        graph = validate(data, get_registry(), source, lines)
+        # the op manifest: the run imports only the ops its nodes use (and their code), on this thread;
+        # a process that already discovered its plugins (tests, notebooks) keeps its registry
+        reg = _registry._default if _registry._default is not None else manifest_registry()
+        graph = validate(data, reg, source, lines)
         result = run_graph(graph, cache=Cache(settings.get("cache_dir")), run_dir=run_dir,
                            workers=int(settings.get("workers", 2)), on_event=None if quiet else _console_events(),
                            force=bool(settings.get("force")), keep_going=bool(settings.get("keep_going")))

@@ -74,6 +74,7 @@ class CodeIdentity:
     modules: dict
     dependencies: dict
     third_party: tuple[str, ...]  # top-level import names outside the project (stdlib excluded)
+    files: tuple = ()  # (path, (mtime_ns, size)) of every module file read: what a stored identity checks
 
 
 _src_cache: dict[str, tuple[float, int, _Source]] = {}
@@ -236,7 +237,7 @@ def code_identity(module: str, local_roots: tuple[str, ...]) -> CodeIdentity:
     h = hashlib.sha256()
     for name in sorted(seen):
         h.update(f"{name}={seen[name]}\n".encode())
-    ident = CodeIdentity(h.hexdigest(), dict(sorted(seen.items())), deps, tuple(sorted(third)))
+    ident = CodeIdentity(h.hexdigest(), dict(sorted(seen.items())), deps, tuple(sorted(third)), tuple(files))
     _closure_cache[memo_key] = (tuple(files), ident)
     return ident
 

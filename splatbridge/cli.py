@@ -56,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
 
     n = sub.add_parser("nodes", help="table of ops: inputs, params, output, distribution")
     n.add_argument("--verbose", "-v", action="store_true", help="also list plugins, versions and import errors")
+    n.add_argument("--refresh", action="store_true", help="rebuild the op manifest (import every plugin); "
+                   "`make` runs this at install")
     d = sub.add_parser("describe", help="inputs, params (type, default, constraints) and output of one op")
     d.add_argument("op")
     sub.add_parser("graphs", help="list the graphs shipped with splatbridge")
@@ -104,13 +106,13 @@ def _overrides_to_dict(overrides: list[str]) -> dict:
     return OmegaConf.to_container(cfg)
 
 
-def _cmd_nodes(verbose: bool) -> None:
+def _cmd_nodes(verbose: bool, refresh: bool = False) -> None:
     from rich.console import Console
     from rich.table import Table
 
     from .manifest import registry
 
-    reg = registry()  # the op manifest: no method imported
+    reg = registry(refresh)  # the op manifest: no method imported
     if not sys.stdout.isatty():  # plain, greppable lines for pipes and scripts
         for op in sorted(reg.ops):
             s = reg.ops[op]
@@ -274,12 +276,9 @@ def _dispatch(args, debug: bool) -> int:
         from .graph import find_graph, load_graph
 
         path = find_graph(args.graph)
-        if args.cmd == "validate":
-            from .manifest import registry
+        from .manifest import registry
 
-            graph = load_graph(path, _overrides_to_dict(args.overrides), registry=registry())  # no method imported
-        else:
-            graph = load_graph(path, _overrides_to_dict(args.overrides))
+        graph = load_graph(path, _overrides_to_dict(args.overrides), registry=registry())  # no method imported
         if args.cmd == "validate":
             print(f"{path}: ok — graph '{graph.name}', {len(graph.nodes)} nodes, outputs: {', '.join(graph.outputs)}")
             return 0
@@ -292,7 +291,7 @@ def _dispatch(args, debug: bool) -> int:
                 print(f"           - {r}")
         return 0
     if args.cmd == "nodes":
-        _cmd_nodes(args.verbose)
+        _cmd_nodes(args.verbose, args.refresh)
         return 0
     if args.cmd == "describe":
         _cmd_describe(args.op)

@@ -1,10 +1,14 @@
-"""`splatbridge explain`: per node, would it hit the cache, and if not, what changed since the last run."""
+"""`splatbridge explain`: per node, would it hit the cache, and if not, what changed since the last run.
+
+With a graph validated against the op manifest (the CLI), code identities come from the manifest, so
+nothing of the methods is imported: the keys are the ones a run computes (tests/engine/test_manifest.py).
+"""
 
 from __future__ import annotations
 
-from .cache import Cache, key_of
+from .cache import Cache, CodeIdentity, key_of
 from .graph import Graph
-from .runner import code_identity_of, node_material
+from .runner import code_identity_of, import_closure, node_material
 
 
 def explain(graph: Graph, cache: Cache) -> list[dict]:
@@ -20,8 +24,8 @@ def explain(graph: Graph, cache: Cache) -> list[dict]:
         for i in b.spec.inputs:
             ins.setdefault(i.name, None)
         if b.spec.op not in idents:
-            idents[b.spec.op] = code_identity_of(b.spec)
-        material, modules = node_material(b, ins, idents[b.spec.op])
+            idents[b.spec.op] = identity(b.spec)
+        material, modules = node_material(b, ins, *idents[b.spec.op])
         reasons: list[str] = []
         if unknown:
             status = "depends"
@@ -38,8 +42,22 @@ def explain(graph: Graph, cache: Cache) -> list[dict]:
                 digests[name] = None
                 prev = last.get(name)
                 reasons += _diff(prev, material, modules) if prev else ["never run (or the cache was cleared)"]
-        rows.append({"node": name, "op": b.spec.op, "status": status, "reasons": reasons})
+        rows.append({"node": name, "op": b.spec.op, "status": status, "reasons": reasons,
+                     "key": None if unknown else key_of(material)})
     return rows
+
+
+def identity(spec) -> tuple[CodeIdentity, dict | None]:
+    """(code identity, stored ``__key_settings__``) of an op: from the op manifest when its files are
+    unchanged (no method imported), else computed from the imported module exactly as a run does."""
+    stored = spec.stored_identity() if callable(getattr(type(spec), "stored_identity", None)) else None
+    if stored is not None:
+        return stored
+    if callable(getattr(type(spec), "real", None)):
+        spec.real()  # module settings are read from the imported modules, as in a run
+    ident = code_identity_of(spec)
+    import_closure(spec, ident)
+    return ident, None
 
 
 def _diff(prev: dict, material: dict, modules: dict[str, str]) -> list[str]:

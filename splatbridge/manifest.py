@@ -34,7 +34,7 @@ import pydantic
 from .node import InputSpec, _InputFileMarker
 from .registry import ARTIFACT_GROUP, GROUP, PluginInfo, Registry
 
-SCHEME = 1
+SCHEME = 2  # 2: per-op code identity (explain keys nodes without importing them)
 KEEP = 8  # manifests kept per cache root (several installs may share one)
 _SOURCE_SUFFIXES = (".py", ".yaml", ".yml", ".json")
 # annotated_types constraint class -> pydantic Field argument
@@ -65,13 +65,16 @@ def _package_files(module: str) -> list[Path]:
     return [Path(spec.origin)] if spec.origin and os.path.isfile(spec.origin) else []
 
 
-def manifest_key() -> str:
+def manifest_key(eps=None) -> str:
+    """eps: ``importlib.metadata.entry_points()`` if the caller has it (one scan of the installed
+    distributions serves the key and the artifact-type loading)."""
+    eps = entry_points() if eps is None else eps
     h = hashlib.sha256(f"scheme {SCHEME} python {sys.version_info[:2]}\n".encode())
     h.update(f"disable={os.environ.get('SPLATBRIDGE_DISABLE_PLUGINS', '')}\n"
              f"plugins={os.environ.get('SPLATBRIDGE_PLUGINS', '')}\n".encode())
     modules = []
     for group in (GROUP, ARTIFACT_GROUP):
-        for ep in sorted(entry_points(group=group), key=lambda e: (e.name, e.value)):
+        for ep in sorted(eps.select(group=group), key=lambda e: (e.name, e.value)):
             dist = (ep.dist.name, ep.dist.version) if ep.dist else ("?", "?")
             h.update(f"{group} {ep.name} {ep.value} {dist}\n".encode())
             modules.append(ep.value)
@@ -81,7 +84,29 @@ def manifest_key() -> str:
     for p in sorted(files):
         h.update(f"{p}\n".encode())
         h.update(hashlib.sha256(p.read_bytes()).digest())
+    h.update("\n".join(_installed()).encode())
     return h.hexdigest()
+
+
+def _installed() -> list[str]:
+    """Names of the installed distributions' metadata folders (``name-version.dist-info``) on sys.path:
+    any install, upgrade or removal changes them, so the stored dependency versions stay true."""
+    out = []
+    for entry in dict.fromkeys(sys.path):
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        out += [f"{entry}/{n}" for n in names if n.endswith((".dist-info", ".egg-info"))]
+    return sorted(out)
+
+
+def _settings_env() -> dict:
+    """What the stored ``__key_settings__`` values were read under: a module's settings (the rasteriser's
+    thread count) follow the CPU count and ``SPLATBRIDGE_*`` variables at import."""
+    return {"cpu_count": os.cpu_count(),
+            "env": {k: v for k, v in sorted(os.environ.items()) if k.startswith("SPLATBRIDGE_")
+                    and k not in ("SPLATBRIDGE_CACHE", "SPLATBRIDGE_DEBUG")}}
 
 
 def _root() -> Path:
@@ -184,7 +209,25 @@ def _op_entry(spec) -> dict:
     except (_NotRebuildable, TypeError, ValueError, NameError, SyntaxError, pydantic.PydanticSchemaGenerationError):
         pass
     entry["param_fields"] = json.loads(json.dumps(entry["param_fields"], default=repr))
+    entry["code"] = _code_entry(spec)
     return entry
+
+
+def _code_entry(spec) -> dict | None:
+    """The op's code identity as the runner computes it (every plugin is imported here), with the stat of
+    every file it read and the ``__key_settings__`` of its modules: ``explain`` keys nodes from it without
+    importing the methods. None when the identity cannot be computed (the run reports why)."""
+    from .errors import CacheError
+    from .runner import code_identity_of, module_settings
+
+    try:
+        ident = code_identity_of(spec)
+    except CacheError:
+        return None
+    settings = module_settings(ident)
+    return {"hash": ident.hash, "modules": ident.modules, "dependencies": ident.dependencies,
+            "third_party": list(ident.third_party), "files": [[p, list(sig)] for p, sig in ident.files],
+            "settings": settings, "settings_env": _settings_env() if settings else None}
 
 
 def build() -> dict:
@@ -196,9 +239,9 @@ def build() -> dict:
             "plugins": [vars(p) for p in reg.plugins]}
 
 
-def load(refresh: bool = False) -> dict:
+def load(refresh: bool = False, eps=None) -> dict:
     """The manifest for the installed plugins and sources: read when stored, else built (and stored)."""
-    path = _root() / f"{manifest_key()}.json"
+    path = _root() / f"{manifest_key(eps)}.json"
     if not refresh and path.is_file():
         try:
             data = json.loads(path.read_text())
@@ -288,6 +331,21 @@ class ManifestSpec:
         return {n: {**f, "default": None if f["required"] else fields[n].default} if n in fields else f
                 for n, f in self._e["param_fields"].items()}
 
+    def stored_identity(self):
+        """(CodeIdentity, {module: settings}) from the manifest when every file it read is unchanged (and
+        the settings were read under the same CPU count and variables), else None: then the caller
+        computes it from the imported module, as a run does."""
+        from .cache import CodeIdentity, _stat_sig
+
+        c = self._e.get("code")
+        if not c or any(_stat_sig(p) != tuple(sig) for p, sig in c["files"]):
+            return None
+        if c["settings"] and c["settings_env"] != _settings_env():
+            return None
+        ident = CodeIdentity(c["hash"], dict(c["modules"]), dict(c["dependencies"]), tuple(c["third_party"]),
+                             tuple((p, tuple(sig)) for p, sig in c["files"]))
+        return ident, dict(c["settings"])
+
     def validate_params(self, params: dict) -> pydantic.BaseModel:
         return self.params_model.model_validate(params)
 
@@ -305,7 +363,8 @@ class ManifestSpec:
 
 def registry(refresh: bool = False) -> Registry:
     """A Registry of ManifestSpecs (no method imported) for validate / nodes / describe."""
-    data = load(refresh)
+    eps = entry_points()
+    data = load(refresh, eps)
     from . import registry as _registry
 
     reg = Registry()
@@ -317,7 +376,7 @@ def registry(refresh: bool = False) -> Registry:
             _registry._reported.add(key)
             sys.stderr.write(f"warning: splatbridge plugin '{p.name}' from '{p.distribution}' failed to "
                              f"load ({p.error}); `splatbridge nodes --verbose` lists plugins\n")
-    for ep in entry_points(group=ARTIFACT_GROUP):  # plugin artifact types, as discover() loads them
+    for ep in eps.select(group=ARTIFACT_GROUP):  # plugin artifact types, as discover() loads them
         try:
             ep.load()
         except Exception:  # reported by the manifest's plugin list when it was built

@@ -159,9 +159,12 @@ def _threads_in_key(ident: CodeIdentity) -> dict[str, int]:
     return {"torch": torch_threads()} if "torch" in ident.dependencies else {}
 
 
-def node_material(b: BoundNode, input_digests: dict[str, str | None],
-                  ident: CodeIdentity | None = None) -> tuple[dict, dict[str, str]]:
-    """(key material, per-module code hashes) for a bound node given its inputs' digests."""
+def node_material(b: BoundNode, input_digests: dict[str, str | None], ident: CodeIdentity | None = None,
+                  stored_settings: dict[str, dict] | None = None) -> tuple[dict, dict[str, str]]:
+    """(key material, per-module code hashes) for a bound node given its inputs' digests.
+
+    stored_settings: ``__key_settings__`` values recorded in the op manifest, used for closure modules
+    this process has not imported (``explain``); an imported module always answers itself."""
     spec = b.spec
     ident = ident or code_identity_of(spec)
     dist = spec.distribution or BUILTIN_DIST
@@ -175,22 +178,42 @@ def node_material(b: BoundNode, input_digests: dict[str, str | None],
     threads = _threads_in_key(ident)
     if threads:
         material["threads"] = threads
-    settings = module_settings(ident)
+    settings = module_settings(ident, stored_settings)
     if settings:
         material["settings"] = settings
     return material, ident.modules
 
 
-def module_settings(ident: CodeIdentity) -> dict[str, dict]:
+def module_settings(ident: CodeIdentity, stored: dict[str, dict] | None = None) -> dict[str, dict]:
     """{module: settings} from every module of the closure that defines ``__key_settings__()``: the
-    process settings its results depend on (a kernel's thread count when its float sums follow it)."""
+    process settings its results depend on (a kernel's thread count when its float sums follow it).
+    A module not imported in this process answers from ``stored`` (the op manifest) if given."""
     out = {}
     for name in ident.modules:
         mod = sys.modules.get(name)
-        fn = vars(mod).get("__key_settings__") if mod is not None else None  # no module __getattr__ hooks
+        if mod is None:
+            if stored and name in stored:
+                out[name] = stored[name]
+            continue
+        fn = vars(mod).get("__key_settings__")  # no module __getattr__ hooks
         if callable(fn):
             out[name] = fn()
     return out
+
+
+def import_closure(spec, ident: CodeIdentity) -> None:
+    """Import the op's module and every module of its code closure now, on the calling (main) thread: a
+    run imports only what its nodes need, and native libraries (Warp, pymeshlab, loaded by the groups'
+    ``__init__``) are never first loaded in a worker thread. A module that fails to import is left to
+    fail where the node imports it, with the node's error."""
+    import importlib
+
+    for name in ident.modules:
+        if name not in sys.modules:
+            try:
+                importlib.import_module(name)  # cache-key: dynamic import; the runner, not node code
+            except Exception:  # reported by the node that needs it
+                pass
 
 
 def _short(a: Artifact | None) -> str:
@@ -252,173 +275,205 @@ def run_graph(graph: Graph, *, cache: Cache | None = None, run_dir: str | Path |
     threads only look up, compute and store.
     """
     cache = cache or Cache()
-    emit = on_event or (lambda **kw: None)
     node_warnings.install()  # process-wide hook: installed here, on the calling thread, never from a worker
     t0 = time.perf_counter()
-    records: dict[str, NodeRecord] = {}
-    manifests: dict[str, Manifest] = {}
-    # inputs handed to a node are the stored artifacts (loaded once per run), not the producer's object:
-    # a key names its inputs by digest, so the result must follow from the stored bytes alone (OCCT
-    # shapes carry float bits a STEP file does not, which differ between processes). Artifact types whose
-    # files give back exactly the object declare ``roundtrip_exact = True`` and are passed in memory.
-    artifacts: dict[str, Artifact] = {}
-    lock = threading.Lock()
-    forced = set(graph.order) if force is True else set(force or [])
-    materials: dict[str, dict] = {}
-    pool_size = max(1, workers)
-    emit(kind="run_start", graph=graph.name, nodes=list(graph.order))
+    run = _Run(graph, cache, on_event or (lambda **kw: None), force, keep_going, max(1, workers), resources)
+    run.emit(kind="run_start", graph=graph.name, nodes=list(graph.order))
+    run.prepare()
+    run.schedule()
+    records = {n: run.records[n] for n in graph.order if n in run.records}
+    result = RunResult(graph, records, run.manifests, Path(run_dir) if run_dir else None, time.perf_counter() - t0,
+                       run.artifacts, cache)
+    if run_dir is not None:
+        write_run_dir(result, Path(run_dir))
+    cache.save_graph_run(graph.name, run.materials)
+    if run.failure is not None and not keep_going:
+        raise run.failure
+    run.emit(kind="run_end", graph=graph.name, seconds=result.seconds, hits=len(result.hits),
+             misses=len(result.misses), failed=len(result.failed))
+    return result
 
-    # code identity of every op, on this thread, before anything runs
-    idents: dict[str, CodeIdentity] = {}
-    ident_errors: dict[str, SplatbridgeError] = {}
-    for name in graph.order:
-        b = graph.nodes[name]
-        try:
-            idents[name] = code_identity_of(b.spec)
-        except SplatbridgeError as exc:
-            ident_errors[name] = NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op)
-    if ident_errors and not keep_going:  # every problem at once, before anything runs
-        if len(ident_errors) == 1:
-            raise next(iter(ident_errors.values()))
-        raise NodeError(f"{len(ident_errors)} nodes cannot be keyed:\n" + "\n".join(f"  - {e}" for e in ident_errors.values()))
 
-    def failed_record(name: str, status: str, error: str | None, key: str = "") -> NodeRecord:
-        b = graph.nodes[name]
+class _Run:
+    """The state of one run_graph call: keys and dispatch on the calling thread, node execution on the
+    pool's worker threads (``execute``), shared results under ``lock``."""
+
+    def __init__(self, graph: Graph, cache: Cache, emit: EventHook, force: bool | list[str], keep_going: bool,
+                 pool_size: int, resources: dict[str, int] | None):
+        self.graph, self.cache, self.emit, self.keep_going, self.pool_size = graph, cache, emit, keep_going, pool_size
+        self.forced = set(graph.order) if force is True else set(force or [])
+        self.records: dict[str, NodeRecord] = {}
+        self.manifests: dict[str, Manifest] = {}
+        # inputs handed to a node are the stored artifacts (loaded once per run), not the producer's object:
+        # a key names its inputs by digest, so the result must follow from the stored bytes alone (OCCT
+        # shapes carry float bits a STEP file does not, which differ between processes). Artifact types
+        # whose files give back exactly the object declare ``roundtrip_exact = True`` and are passed in memory.
+        self.artifacts: dict[str, Artifact] = {}
+        self.lock = threading.Lock()
+        self.materials: dict[str, dict] = {}
+        self.idents: dict[str, CodeIdentity] = {}
+        self.failure: BaseException | None = None
+        self.blocked: dict[str, str] = {}  # node -> the failed node upstream of it
+        self.res = _Resources(resources)
+        self.pending = list(graph.order)
+
+    # -- before anything runs (calling thread)
+    def prepare(self) -> None:
+        """Import each op and its code closure, and compute its code identity, before anything runs;
+        every problem at once unless keep_going (then those nodes fail and the rest run)."""
+        errors: dict[str, SplatbridgeError] = {}
+        for name in self.graph.order:
+            spec = self.graph.nodes[name].spec
+            try:
+                if callable(getattr(type(spec), "real", None)):  # a manifest spec: import its module now
+                    try:
+                        spec.real()
+                    except Exception as exc:
+                        raise NodeError(f"cannot import module '{spec.module}': {type(exc).__name__}: {exc}") from exc
+                self.idents[name] = code_identity_of(spec)
+                import_closure(spec, self.idents[name])
+            except SplatbridgeError as exc:
+                errors[name] = NodeError(f"node '{name}' ({spec.op}): {exc}", node=name, op=spec.op)
+        if errors and not self.keep_going:
+            if len(errors) == 1:
+                raise next(iter(errors.values()))
+            raise NodeError(f"{len(errors)} nodes cannot be keyed:\n" + "\n".join(f"  - {e}" for e in errors.values()))
+        for name, exc in errors.items():
+            self.pending.remove(name)
+            self.fail(name, exc)
+
+    def failed_record(self, name: str, status: str, error: str | None, key: str = "") -> NodeRecord:
+        b = self.graph.nodes[name]
         return NodeRecord(b.spec.op, key, False, 0.0, 0.0, dict(b.inputs), b.params, b.spec.output.__name__, "",
                           status, error)
 
-    def material_of(name: str) -> tuple[str, dict]:
-        b = graph.nodes[name]
-        digests = {inp: manifests[src].digest for inp, src in b.inputs.items()}
+    def fail(self, name: str, exc: BaseException, key: str = "") -> None:
+        self.failure = self.failure or exc
+        self.records[name] = self.failed_record(name, "failed", str(exc), key)
+        self.emit(kind="node_failed", node=name, error=str(exc))
+
+    def material_of(self, name: str) -> tuple[str, dict]:
+        b = self.graph.nodes[name]
+        digests = {inp: self.manifests[src].digest for inp, src in b.inputs.items()}
         for i in b.spec.inputs:
             digests.setdefault(i.name, None)
-        material, modules = node_material(b, digests, idents[name])
+        material, modules = node_material(b, digests, self.idents[name])
         key = key_of(material)
-        materials[name] = {"material": material, "modules": modules}
+        self.materials[name] = {"material": material, "modules": modules}
         return key, material
 
-    def execute(name: str, key: str, material: dict, sampler: _RssSampler):
-        b = graph.nodes[name]
+    # -- on a worker thread
+    def execute(self, name: str, key: str, material: dict, sampler: _RssSampler):
+        b = self.graph.nodes[name]
         start = time.perf_counter()
         sampler.begin(name)
-        emit(kind="node_start", node=name, op=b.spec.op, key=key)
-        rerun = name in forced or b.spec.always_run
-        m = None if rerun else cache.lookup(key)
+        self.emit(kind="node_start", node=name, op=b.spec.op, key=key)
+        rerun = name in self.forced or b.spec.always_run
+        m = None if rerun else self.cache.lookup(key)
         hit = m is not None
         out = None
         if m is None:
-            with cache.lock(key):
-                m = None if rerun else cache.lookup(key)  # another worker may have made it meanwhile
+            with self.cache.lock(key):
+                m = None if rerun else self.cache.lookup(key)  # another worker may have made it meanwhile
                 hit = m is not None
                 if m is None:
-                    inputs = {}
-                    with lock:
-                        for inp, src in b.inputs.items():
-                            if src not in artifacts:
-                                artifacts[src] = cache.load(manifests[src])
-                            inputs[inp] = artifacts[src]
-                    token = _set_progress_sink(lambda **kw: emit(kind="node_progress", node=name, **kw))
+                    out, caught = self.compute(name)
                     try:
-                        with node_warnings.capture() as caught:
-                            out = b.spec.call(inputs, b.params)
-                    except SplatbridgeError as exc:
-                        raise NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op) from exc
-                    except Exception as exc:
-                        args = ", ".join(f"{k}={_short(v)}" for k, v in inputs.items())
-                        raise NodeError(
-                            f"node '{name}' ({b.spec.op}, {b.spec.module}.{b.spec.fn.__name__}({args})) failed: "
-                            f"{type(exc).__name__}: {exc}", node=name, op=b.spec.op) from exc
-                    finally:
-                        _reset_progress_sink(token)
-                    if not isinstance(out, b.spec.output):
-                        raise NodeError(f"node '{name}' ({b.spec.op}) returned {type(out).__name__}, "
-                                        f"expected {b.spec.output.__name__}", node=name, op=b.spec.op)
-                    try:
-                        m = cache.store(key, out, b.spec.op, material, time.perf_counter() - start,
-                                      warnings=caught)
+                        m = self.cache.store(key, out, b.spec.op, material, time.perf_counter() - start,
+                                             warnings=caught)
                     except CacheError as exc:
                         raise NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op) from exc
         secs = time.perf_counter() - start
         rec = NodeRecord(b.spec.op, key, hit, round(secs, 4), sampler.end(name), dict(b.inputs), b.params,
                          b.spec.output.__name__, m.digest, warnings=list(m.warnings))
-        emit(kind="node_end", node=name, op=b.spec.op, hit=hit, seconds=secs)
+        self.emit(kind="node_end", node=name, op=b.spec.op, hit=hit, seconds=secs)
         return rec, m, out
 
-    pending = list(graph.order)
-    running: dict[Future, tuple[str, str, dict]] = {}
-    failure: BaseException | None = None
-    blocked: dict[str, str] = {}  # node -> the failed node upstream of it
-    res = _Resources(resources)
+    def compute(self, name: str) -> tuple[Artifact, list]:
+        """Call the node on its stored inputs: (output, warnings it showed); errors name the node."""
+        b = self.graph.nodes[name]
+        inputs = {}
+        with self.lock:
+            for inp, src in b.inputs.items():
+                if src not in self.artifacts:
+                    self.artifacts[src] = self.cache.load(self.manifests[src])
+                inputs[inp] = self.artifacts[src]
+        token = _set_progress_sink(lambda **kw: self.emit(kind="node_progress", node=name, **kw))
+        try:
+            with node_warnings.capture() as caught:
+                out = b.spec.call(inputs, b.params)
+        except SplatbridgeError as exc:
+            raise NodeError(f"node '{name}' ({b.spec.op}): {exc}", node=name, op=b.spec.op) from exc
+        except Exception as exc:
+            args = ", ".join(f"{k}={_short(v)}" for k, v in inputs.items())
+            raise NodeError(
+                f"node '{name}' ({b.spec.op}, {b.spec.module}.{b.spec.fn.__name__}({args})) failed: "
+                f"{type(exc).__name__}: {exc}", node=name, op=b.spec.op) from exc
+        finally:
+            _reset_progress_sink(token)
+        if not isinstance(out, b.spec.output):
+            raise NodeError(f"node '{name}' ({b.spec.op}) returned {type(out).__name__}, "
+                            f"expected {b.spec.output.__name__}", node=name, op=b.spec.op)
+        return out, caught
 
-    def fail(name: str, exc: BaseException, key: str = "") -> None:
-        nonlocal failure
-        failure = failure or exc
-        records[name] = failed_record(name, "failed", str(exc), key)
-        emit(kind="node_failed", node=name, error=str(exc))
+    # -- scheduling (calling thread)
+    def schedule(self) -> None:
+        """Dispatch ready nodes within the pool size and resource capacities until nothing is left."""
+        running: dict[Future, tuple[str, str, dict]] = {}
+        sampler = _RssSampler()
+        try:
+            with _process_settings(), ThreadPoolExecutor(max_workers=self.pool_size, thread_name_prefix="sb-node") as pool:
+                while self.pending or running:
+                    if self.failure is None or self.keep_going:
+                        self.dispatch(pool, running, sampler)
+                    if not running:
+                        break
+                    done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                    for f in done:
+                        self.collect(f, *running.pop(f))
+        finally:
+            sampler.close()
+        for n in self.pending:
+            self.records[n] = self.failed_record(n, "skipped", "not run: the run stopped at the first failure "
+                                                               "(--keep-going runs every node not downstream of it)")
 
-    for name, exc in ident_errors.items():
-        pending.remove(name)
-        fail(name, exc)
-    sampler = _RssSampler()
-    try:
-        with _process_settings(), ThreadPoolExecutor(max_workers=pool_size, thread_name_prefix="sb-node") as pool:
-            while pending or running:
-                if failure is None or keep_going:
-                    for n in list(pending):
-                        ups = graph.upstream(n)
-                        bad = next((u for u in ups if u in records and records[u].status != "ok"), None)
-                        if bad is not None:
-                            pending.remove(n)
-                            blocked[n] = blocked.get(bad, bad)
-                            records[n] = failed_record(n, "skipped", f"upstream node '{blocked[n]}' failed")
-                            continue
-                        if len(running) >= pool_size or not all(u in manifests for u in ups):
-                            continue
-                        need = graph.nodes[n].spec.needs()
-                        if not res.fits(need):
-                            continue
-                        try:
-                            key, material = material_of(n)
-                        except SplatbridgeError as exc:
-                            pending.remove(n)
-                            fail(n, NodeError(f"node '{n}' ({graph.nodes[n].spec.op}): {exc}", node=n,
-                                              op=graph.nodes[n].spec.op))
-                            continue
-                        pending.remove(n)
-                        res.take(need)
-                        running[pool.submit(execute, n, key, material, sampler)] = (n, key, need)
-                if not running:
-                    break
-                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                for f in done:
-                    n, key, need = running.pop(f)
-                    res.give(need)
-                    exc = f.exception()
-                    if exc is not None:
-                        fail(n, exc, key)
-                        continue
-                    rec, m, out = f.result()
-                    with lock:
-                        manifests[n] = m
-                        records[n] = rec
-                        if out is not None and getattr(type(out), "roundtrip_exact", False):
-                            artifacts[n] = out  # the stored files give back exactly this object
-    finally:
-        sampler.close()
-    for n in pending:
-        records[n] = failed_record(n, "skipped", "not run: the run stopped at the first failure "
-                                                 "(--keep-going runs every node not downstream of it)")
-    records = {n: records[n] for n in graph.order if n in records}
-    result = RunResult(graph, records, manifests, Path(run_dir) if run_dir else None, time.perf_counter() - t0,
-                       artifacts, cache)
-    if run_dir is not None:
-        write_run_dir(result, Path(run_dir))
-    cache.save_graph_run(graph.name, materials)
-    if failure is not None and not keep_going:
-        raise failure
-    emit(kind="run_end", graph=graph.name, seconds=result.seconds, hits=len(result.hits), misses=len(result.misses),
-         failed=len(result.failed))
-    return result
+    def dispatch(self, pool: ThreadPoolExecutor, running: dict, sampler: _RssSampler) -> None:
+        for n in list(self.pending):
+            ups = self.graph.upstream(n)
+            bad = next((u for u in ups if u in self.records and self.records[u].status != "ok"), None)
+            if bad is not None:
+                self.pending.remove(n)
+                self.blocked[n] = self.blocked.get(bad, bad)
+                self.records[n] = self.failed_record(n, "skipped", f"upstream node '{self.blocked[n]}' failed")
+                continue
+            if len(running) >= self.pool_size or not all(u in self.manifests for u in ups):
+                continue
+            need = self.graph.nodes[n].spec.needs()
+            if not self.res.fits(need):
+                continue
+            try:
+                key, material = self.material_of(n)
+            except SplatbridgeError as exc:
+                self.pending.remove(n)
+                op = self.graph.nodes[n].spec.op
+                self.fail(n, NodeError(f"node '{n}' ({op}): {exc}", node=n, op=op))
+                continue
+            self.pending.remove(n)
+            self.res.take(need)
+            running[pool.submit(self.execute, n, key, material, sampler)] = (n, key, need)
+
+    def collect(self, f: Future, n: str, key: str, need: dict) -> None:
+        self.res.give(need)
+        exc = f.exception()
+        if exc is not None:
+            self.fail(n, exc, key)
+            return
+        rec, m, out = f.result()
+        with self.lock:
+            self.manifests[n] = m
+            self.records[n] = rec
+            if out is not None and getattr(type(out), "roundtrip_exact", False):
+                self.artifacts[n] = out  # the stored files give back exactly this object
 
 
 def _write_json_atomic(path: Path, obj) -> None:

@@ -1,8 +1,11 @@
 """The op manifest: validate / nodes / describe without importing methods, same answers as the real registry."""
 
+import json
 import os
 import subprocess
 import sys
+
+import pytest
 
 from splatbridge import manifest
 from splatbridge.graph import load_graph, shipped_graphs
@@ -46,3 +49,67 @@ def test_manifest_key_follows_plugin_sources(tmp_path, monkeypatch):
     assert manifest.manifest_key() != k1
     monkeypatch.setenv("SPLATBRIDGE_PLUGINS", "")
     assert manifest.manifest_key() != k1
+
+
+_EXPLAIN_KEYS = """
+import json, sys
+from splatbridge.cache import key_of
+from splatbridge.explain import identity
+from splatbridge.graph import load_graph, shipped_graphs
+from splatbridge.manifest import registry
+from splatbridge.registry import discover
+from splatbridge.runner import code_identity_of, import_closure, node_material
+
+
+def keys(reg, fast):
+    out, stale = {}, []
+    for name, path in shipped_graphs().items():
+        try:
+            g = load_graph(path, registry=reg)
+        except GraphError:  # a graph being edited (checked by the graph tests): both sides skip it
+            continue
+        for n in g.order:
+            b = g.nodes[n]
+            ins = {i.name: None for i in b.spec.inputs}
+            ins.update({inp: "digest-of-" + src for inp, src in b.inputs.items()})
+            if fast:  # as explain does
+                if b.spec.stored_identity() is None:
+                    stale.append(b.spec.op)
+                material, modules = node_material(b, ins, *identity(b.spec))
+            else:  # as run_graph does
+                ident = code_identity_of(b.spec)
+                import_closure(b.spec, ident)
+                material, modules = node_material(b, ins, ident)
+            out[name + "/" + n] = {**material, "modules": modules, "key": key_of(material)}
+    return out, stale
+
+
+fast, stale = keys(registry(), True)
+heavy = sorted(m for m in ("torch", "warp", "OCP", "pymeshlab", "build123d") if m in sys.modules)
+real, _ = keys(discover(), False)
+print(json.dumps({"fast": fast, "real": real, "heavy": heavy, "stale": stale}))
+"""
+
+
+@pytest.mark.slow
+def test_explain_keys_from_the_manifest_equal_run_keys(tmp_path):
+    """explain keys every node of every shipped graph from the stored manifest alone (no method imported)
+    and gets the keys a run computes from the imported modules, given the same input digests."""
+    env = {**os.environ, "SPLATBRIDGE_CACHE": str(tmp_path)}
+    for attempt in range(3):  # a source edited meanwhile (a shared working tree) rebuilds the manifest: retry
+        build = subprocess.run([sys.executable, "-m", "splatbridge.cli", "nodes", "--refresh"], env=env,
+                               capture_output=True, text=True, timeout=600)
+        assert build.returncode == 0, build.stderr[-2000:]
+        p = subprocess.run([sys.executable, "-c", _EXPLAIN_KEYS], env=env, capture_output=True, text=True,
+                           timeout=600)
+        assert p.returncode == 0, p.stderr[-2000:]
+        res = json.loads(p.stdout.strip().splitlines()[-1])
+        if res["heavy"] == [] and res["stale"] == []:
+            break
+    assert res["heavy"] == [] and res["stale"] == [], (res["heavy"], res["stale"])  # manifest, no import
+    fast, real = res["fast"], res["real"]
+    assert len(real) > 50 and set(fast) == set(real)
+    differ = {k: sorted(m for m in set(real[k]["modules"]) | set(fast[k]["modules"])
+                        if real[k]["modules"].get(m) != fast[k]["modules"].get(m))
+              or sorted(f for f in real[k] if real[k][f] != fast[k].get(f)) for k in real if fast[k]["key"] != real[k]["key"]}
+    assert not differ, differ
