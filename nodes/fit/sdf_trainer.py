@@ -25,7 +25,6 @@ from .sdf_neus import S_MAX, ColorNetwork, SdfNetwork, composite, neus_alpha, se
 CUBE_MARGIN = 1.15      # the scene cube's half side = this x the largest half extent of the scene box
 MASK_ALPHA = 0.5        # target alpha above which a pixel counts as object (depth loss, visual hull)
 HULL_DILATE_PX = 2      # visual hull: alpha max-filtered by this many pixels (cells span ~1-2 px)
-WARMUP_HULL_STEPS = 100 # occupancy = visual hull only for the first steps (the SDF is still a sphere)
 
 
 class SdfConfig(BaseModel):
@@ -36,6 +35,7 @@ class SdfConfig(BaseModel):
     time_budget_s: Annotated[float | None, Field(gt=0, description="stop after this many seconds of training; None = run all steps")] = None
     rays: Annotated[int, Field(ge=16, le=65536, description="rays per step, drawn from all training views")] = 512
     lr: Annotated[float, Field(gt=0, description="Adam learning rate (hash tables and MLPs)")] = 1e-2
+    s_lr: Annotated[float, Field(gt=0, description="Adam learning rate of log inv_s (the logistic sharpness)")] = 3e-2
     march_steps: Annotated[int, Field(ge=16, le=4096, description="ray-marching steps across the cube side (sample spacing 2/march_steps u)")] = 256
     max_samples: Annotated[int, Field(ge=4, le=4096, description="at most this many (the first) occupied samples per ray")] = 48
     n_levels: Annotated[int, Field(ge=1, le=24, description="hash-grid levels")] = 12
@@ -45,6 +45,7 @@ class SdfConfig(BaseModel):
     hidden: Annotated[int, Field(ge=8, le=256, description="hidden width of the SDF and colour MLPs")] = 64
     occupancy_resolution: Annotated[int, Field(ge=8, le=256, description="occupancy-grid cells along the cube side")] = 64
     occupancy_every: Annotated[int, Field(ge=1, description="steps between occupancy-grid updates")] = 32
+    hull_steps: Annotated[int, Field(ge=0, description="init=sphere: sample the whole visual hull (not the SDF band) for the first steps")] = 100
     occupancy_band: Annotated[float, Field(gt=0, description="cells kept where |sdf| < band x cell size")] = 3.0
     rgb_weight: Annotated[float, Field(ge=0, description="L1 colour loss weight")] = 1.0
     mask_weight: Annotated[float, Field(ge=0, description="BCE of accumulated opacity vs target alpha; used only when alpha is informative (some pixels < 1)")] = 0.1
@@ -229,7 +230,8 @@ class _Fitter:
         self.log_inv_s = torch.nn.Parameter(torch.tensor(3.0))  # NeuS's start: inv_s = exp(10 x 0.3) = 20
         params = [{"params": [self.sdf_net.grid.table], "eps": 1e-15},
                   {"params": list(self.sdf_net.l1.parameters()) + list(self.sdf_net.l2.parameters())
-                   + list(self.color_net.parameters()) + [self.log_inv_s], "eps": 1e-15}]
+                   + list(self.color_net.parameters()), "eps": 1e-15},
+                  {"params": [self.log_inv_s], "eps": 1e-15, "lr": cfg.s_lr}]
         self.opt = torch.optim.Adam(params, lr=cfg.lr, betas=(0.9, 0.99))
         self.delta = 2.0 / cfg.march_steps
         self.step_i = 0
@@ -242,7 +244,7 @@ class _Fitter:
     def update_occupancy(self) -> None:
         cfg = self.cfg
         res = cfg.occupancy_resolution
-        if self.step_i < WARMUP_HULL_STEPS and cfg.init == "sphere":
+        if self.step_i < cfg.hull_steps and cfg.init == "sphere":
             self.occ = self.hull.clone()
             return
         cell = 2.0 / res
