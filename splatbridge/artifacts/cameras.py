@@ -452,23 +452,9 @@ def _read_colmap_cameras(cpath: Path, problems: list[str]) -> dict[int, tuple[in
     return cams
 
 
-def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
-    """Read COLMAP ``cameras.txt`` + ``images.txt`` from ``folder`` into Cameras (images in file order).
-
-    Accepts PINHOLE and SIMPLE_PINHOLE, and SIMPLE_RADIAL / RADIAL / OPENCV / FULL_OPENCV only when all
-    distortion parameters are 0. Quaternions must be unit within QUAT_TOL (then normalised).
-    frame: the world's up axis (COLMAP does not record it).
-    """
-    folder = Path(folder)
-    if frame not in FRAMES:
-        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
-    cpath, ipath = folder / "cameras.txt", folder / "images.txt"
-    problems: list[str] = []
-    cams = _read_colmap_cameras(cpath, problems)
-    if not cams and not problems:
-        problems.append("no cameras defined")
-    _raise(cpath, problems)
-
+def _read_colmap_images(ipath: Path, cams: dict, cameras_file: str, problems: list[str]):
+    """(w2cs, [fx, fy, cx, cy] per image, names, sizes) from a COLMAP images.txt; problems appended."""
+    cpath = Path(cameras_file)
     w2cs, intr, names, sizes = [], [], [], set()
     lines = _data_lines(ipath)
     i = 0
@@ -507,6 +493,27 @@ def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
         sizes.add((w, h))
         intr.append(k)
         names.append(" ".join(tok[9:]))
+    return w2cs, intr, names, sizes
+
+
+def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
+    """Read COLMAP ``cameras.txt`` + ``images.txt`` from ``folder`` into Cameras (images in file order).
+
+    Accepts PINHOLE and SIMPLE_PINHOLE, and SIMPLE_RADIAL / RADIAL / OPENCV / FULL_OPENCV only when all
+    distortion parameters are 0. Quaternions must be unit within QUAT_TOL (then normalised).
+    frame: the world's up axis (COLMAP does not record it).
+    """
+    folder = Path(folder)
+    if frame not in FRAMES:
+        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
+    cpath, ipath = folder / "cameras.txt", folder / "images.txt"
+    problems: list[str] = []
+    cams = _read_colmap_cameras(cpath, problems)
+    if not cams and not problems:
+        problems.append("no cameras defined")
+    _raise(cpath, problems)
+
+    w2cs, intr, names, sizes = _read_colmap_images(ipath, cams, cpath.name, problems)
     if not w2cs and not problems:
         problems.append("no images defined")
     if len(sizes) > 1:
