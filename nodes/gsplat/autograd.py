@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 import warp as wp
 
@@ -70,14 +69,10 @@ def bin_tiles(means2d: torch.Tensor, radii: torch.Tensor, depths: torch.Tensor, 
     wp.launch(K.depth_keys, n, [_wp(depths.reshape(n).float()), rad], [_wp(dkeys), _wp(order)], device=_DEVICE)
     wp.utils.radix_sort_pairs(_wp(dkeys), _wp(order), n)
     order_n = order[:n].numpy()
-    by_rank = counts.numpy()[order_n].astype(np.int64)
-    ends_rank = np.cumsum(by_rank)
-    total = int(ends_rank[-1])
+    offsets, total = buffers.depth_rank_offsets(counts.numpy(), order_n)
     if total >= 2**31 - 1 or n_jobs >= 2**31 - 1:
         raise NodeError(f"splatbridge.gsplat.rasterization: {total} Gaussian-tile pairs exceed the int32 "
                         "intersection buffer; render fewer cameras per call or at a lower resolution")
-    offsets = np.empty(n, dtype=np.int32)
-    offsets[order_n] = ends_rank - by_rank  # chunk of entry k starts at its depth rank
     offsets_t = torch.from_numpy(offsets)
     keys = torch.empty(max(2 * total, 2), dtype=torch.int32)
     ids = torch.empty(max(2 * total, 2), dtype=torch.int32)

@@ -163,14 +163,10 @@ def _bin(proj: _Projected, width: int, height: int):
     g_ranges = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mean2d, conic, cutoff, tiles_x, tiles_y, width,
                                                               height], [_wp(counts)], device=_DEVICE), g_ranges)
-    by_rank = counts.numpy()[order_n].astype(np.int64)      # numpy: single-threaded, no OpenMP stalls
-    ends_rank = np.cumsum(by_rank)
-    total = int(ends_rank[-1])
+    offsets, total = buffers.depth_rank_offsets(counts.numpy(), order_n)
     if total >= 2**31 - 1:
         raise NodeError(f"rasterize: {total} Gaussian-tile pairs exceed the int32 intersection buffer; "
                         "render at a lower resolution or with fewer/smaller Gaussians")
-    offsets = np.empty(n, dtype=np.int32)
-    offsets[order_n] = ends_rank - by_rank                  # chunk of Gaussian g starts at its depth rank
     offsets = torch.from_numpy(offsets)
     keys = torch.empty(max(2 * total, 2), dtype=torch.int32)
     ids = torch.empty(max(2 * total, 2), dtype=torch.int32)

@@ -85,3 +85,17 @@ class Scratch:
 
 
 scratch = Scratch()
+
+
+def depth_rank_offsets(counts: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, int]:
+    """Where each Gaussian's tile entries start when the chunks are laid out in depth order: ``counts`` (n,)
+    entries per Gaussian, ``order`` (n,) Gaussian ids by depth. Returns (offsets (n,) int32, total); numpy, so
+    single-threaded (no OpenMP stalls). The caller checks ``total`` against its int32 buffers."""
+    by_rank = counts[order].astype(np.int64)
+    ends_rank = np.cumsum(by_rank)
+    total = int(ends_rank[-1]) if len(ends_rank) else 0
+    offsets = np.empty(len(order), dtype=np.int32)
+    if total < 2**31 - 1:
+        offsets[order] = ends_rank - by_rank  # chunk of Gaussian g starts at its depth rank
+    return offsets, total
+

@@ -431,21 +431,25 @@ def _rows_of(mu: wp.vec2, q: wp.vec3, thr: float, y0: int, y1: int) -> wp.vec2i:
 
 
 @wp.func
+def _axis_range(m: float, q_other: float, det: float, thr: float, lo: int, hi: int) -> wp.vec2i:
+    """Pixel indices [i0, i1) of [lo, hi) along one axis whose centres may lie in dᵀ Q d <= thr: the
+    ellipse's half extent on that axis is sqrt(thr·Q_other/det) (Q_other: the conic entry of the other axis)."""
+    e = wp.sqrt(thr * q_other / det)
+    i0 = wp.max(int(wp.ceil(m - e - 0.5 - SPAN_SLACK)), lo)
+    i1 = wp.min(int(wp.floor(m + e - 0.5 + SPAN_SLACK)) + 1, hi)
+    return wp.vec2i(i0, i1)
+
+
+@wp.func
 def _rows_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, y0: int, y1: int) -> wp.vec2i:
     """``_rows_of`` with det(Q) given (computed once per Gaussian)."""
-    ey = wp.sqrt(thr * q[0] / det)
-    r0 = wp.max(int(wp.ceil(mu[1] - ey - 0.5 - SPAN_SLACK)), y0)
-    r1 = wp.min(int(wp.floor(mu[1] + ey - 0.5 + SPAN_SLACK)) + 1, y1)
-    return wp.vec2i(r0, r1)
+    return _axis_range(mu[1], q[0], det, thr, y0, y1)
 
 
 @wp.func
 def _cols_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, x0: int, x1: int) -> wp.vec2i:
     """Pixel columns [c0, c1) of the tile columns [x0, x1) whose centres may lie in dᵀ Q d <= thr."""
-    ex = wp.sqrt(thr * q[2] / det)
-    c0 = wp.max(int(wp.ceil(mu[0] - ex - 0.5 - SPAN_SLACK)), x0)
-    c1 = wp.min(int(wp.floor(mu[0] + ex - 0.5 + SPAN_SLACK)) + 1, x1)
-    return wp.vec2i(c0, c1)
+    return _axis_range(mu[0], q[2], det, thr, x0, x1)
 
 
 @wp.func
@@ -483,6 +487,25 @@ def _tile_rect(tile: int, tiles_x: int, width: int, height: int) -> wp.vec4i:
     return wp.vec4i(x0, wp.min(x0 + TILE, width), y0, wp.min(y0 + TILE, height))
 
 
+@wp.func
+def _clear_tile(rect: wp.vec4i, width: int, start: int, out_T: wp.array(dtype=float),
+                out_rgb: wp.array(dtype=wp.vec3), out_depth: wp.array(dtype=float), out_median: wp.array(dtype=float),
+                out_normal: wp.array(dtype=wp.vec3), out_part: wp.array(dtype=int), out_last: wp.array(dtype=int),
+                best_w: wp.array(dtype=float)):
+    """The per-pixel state of one tile before compositing (3DGS and surfel ``composite``)."""
+    for py in range(rect[2], rect[3]):
+        for px in range(rect[0], rect[1]):
+            p = py * width + px
+            out_T[p] = 1.0
+            out_rgb[p] = wp.vec3(0.0)
+            out_depth[p] = 0.0
+            out_median[p] = 0.0
+            out_normal[p] = wp.vec3(0.0)
+            out_part[p] = -1
+            out_last[p] = start
+            best_w[p] = 0.0
+
+
 @wp.kernel
 def composite(
     tile_begin: int, tiles_x: int, width: int, height: int,
@@ -514,17 +537,7 @@ def composite(
     y1 = rect[3]
     start = starts[tile]
     end = ends[tile]
-    for py in range(y0, y1):
-        for px in range(x0, x1):
-            p = py * width + px
-            out_T[p] = 1.0
-            out_rgb[p] = wp.vec3(0.0)
-            out_depth[p] = 0.0
-            out_median[p] = 0.0
-            out_normal[p] = wp.vec3(0.0)
-            out_part[p] = -1
-            out_last[p] = start
-            best_w[p] = 0.0
+    _clear_tile(rect, width, start, out_T, out_rgb, out_depth, out_median, out_normal, out_part, out_last, best_w)
     row0 = tile * TILE
     for r in range(TILE):
         row_done[row0 + r] = 0

@@ -150,19 +150,12 @@ def surfel_composite(
     y1 = rect[3]
     start = starts[tile]
     end = ends[tile]
+    K._clear_tile(rect, width, start, out_T, out_rgb, out_depth, out_median, out_normal, out_part, out_last, best_w)
     for py in range(y0, y1):
         for px in range(x0, x1):
             p = py * width + px
-            out_T[p] = 1.0
-            out_rgb[p] = wp.vec3(0.0)
-            out_depth[p] = 0.0
-            out_median[p] = 0.0
-            out_normal[p] = wp.vec3(0.0)
-            out_part[p] = -1
             out_dist[p] = 0.0
             run_D2[p] = 0.0
-            out_last[p] = start
-            best_w[p] = 0.0
             done[p] = 0
     n_pix = (x1 - x0) * (y1 - y0)
     n_done = int(0)
