@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -27,6 +28,10 @@ TINY = {
     "robot_arm_deform": {"params": {"n": 2000, "views": 4, "size": 48}},
     "textured_asset": {"params": {"asset": str(Path(__file__).parents[1] / "graphs/assets/textured_crate.glb"), "n": 1500,
                                   "views": 4, "size": 48, "iterations": 20, "test_every": 2}},
+    "photos_to_cad": {"params": {"path": str(Path(__file__).parent / "data/captures/bracket64/nerf"), "iterations": 30,
+                                 "hull": 24, "resolution": 48, "rn": 3000}},
+    "sweeps/photos_cameras": {"params": {"path": str(Path(__file__).parent / "data/captures/bracket64/nerf"),
+                                         "iterations": 30, "hull": 24, "resolution": 48}},
     "sweeps/sampler_x_count": {"params": {"n": 1000}},
     "sweeps/ransac_epsilon": {"params": {"n": 4000}},
     "sweeps/extractor_x_views": {"params": {"n": 3000, "views": 4, "size": 48}},
@@ -37,6 +42,7 @@ TINY = {
                                        "poisson": {"params": {"depth": 6}}, "surfels": {"params": {"depth": 6}}}},
 }
 GRAPHS = shipped_graphs()
+MANIFEST_ROOT = Path(tempfile.gettempdir()) / f"splatbridge-test-manifests-{os.getuid()}"  # keyed by sources
 
 
 def test_every_shipped_graph_has_a_tiny_config():
@@ -56,10 +62,10 @@ sys.path.insert(0, sys.argv[4])
 from test_graphs import TINY, GRAPHS
 from splatbridge.cache import Cache
 from splatbridge.graph import load_graph
-from splatbridge.registry import get_registry
+from splatbridge.manifest import registry
 from splatbridge.runner import run_graph
 name = sys.argv[1]
-g = load_graph(GRAPHS[name], overrides=TINY.get(name), registry=get_registry())
+g = load_graph(GRAPHS[name], overrides=TINY.get(name), registry=registry())  # imports only the graph's ops
 res = run_graph(g, cache=Cache(sys.argv[2]), run_dir=sys.argv[3], keep_going=True)
 print(json.dumps({n: [r.key, r.digest, r.status, r.hit, r.error] for n, r in res.records.items()}))
 """
@@ -67,7 +73,8 @@ print(json.dumps({n: [r.key, r.digest, r.status, r.hit, r.error] for n, r in res
 
 def _run_fresh(name: str, root: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONHASHSEED"}  # each process its own hash seed
-    env["SPLATBRIDGE_CACHE"] = str(root / "cache")
+    # the node cache is fresh (argv); the op manifest is shared, so each process imports only its graph's ops
+    env["SPLATBRIDGE_CACHE"] = str(MANIFEST_ROOT)
     proc = subprocess.run([sys.executable, "-c", _RUN_ONE, name, str(root / "cache"), str(root / "run"),
                            str(Path(__file__).parent)], capture_output=True, text=True, env=env, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-4000:]

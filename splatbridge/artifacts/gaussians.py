@@ -249,13 +249,25 @@ def read_gaussians_ply(path: Path) -> Gaussians:
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
     n_parts = int(g.part_id.max()) + 1 if g.part_id.size else 1
-    stored = _ply_comment(ply, "splatbridge_part_names")
-    try:
-        stored = json.loads(stored) if stored else None
-    except json.JSONDecodeError:
-        stored = None
-    if isinstance(stored, list) and len(stored) >= n_parts and all(isinstance(x, str) for x in stored):
-        g.part_names = stored
-    else:
-        g.part_names = [f"part{i}" for i in range(max(n_parts, 1))]
+    g.part_names = _part_names(ply, n_parts, path)
     return g
+
+
+def _part_names(ply, n_parts: int, path: Path) -> list[str]:
+    """Part names from the ``splatbridge_part_names`` header comment; a PLY without it (another tool's)
+    gets ``part0..``; a comment that is present but unusable is an InputError, never silently replaced."""
+    raw = _ply_comment(ply, "splatbridge_part_names")
+    if raw is None:
+        return [f"part{i}" for i in range(max(n_parts, 1))]
+    try:
+        names = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: header comment 'splatbridge_part_names' is not JSON ({exc.msg}); expected a "
+                         f"list of part-name strings, got {raw[:80]!r}") from None
+    if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
+        raise InputError(f"{path}: header comment 'splatbridge_part_names' must be a JSON list of strings, "
+                         f"got {raw[:80]!r}")
+    if len(names) < n_parts:
+        raise InputError(f"{path}: header comment 'splatbridge_part_names' names {len(names)} part(s), but "
+                         f"part_id goes up to {n_parts - 1} ({n_parts} parts)")
+    return names

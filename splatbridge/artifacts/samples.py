@@ -13,6 +13,9 @@ from ..errors import InputError
 from .artifact import Artifact, _check_finite, _opt, read_json, write_json
 from .frames import check_frame
 
+_REQUIRED = ("x", "y", "z", "nx", "ny", "nz", "part_id", "face_id", "spacing")  # vertex properties of samples.ply
+
+
 @dataclass(eq=False)
 class SurfaceSamples(Artifact):
     """Points on a surface with normals and provenance.
@@ -82,7 +85,17 @@ class SurfaceSamples(Artifact):
             v = PlyData.read(str(path))["vertex"].data
         except Exception as exc:
             raise InputError(f"{path}: not a readable samples PLY ({exc})") from None
+        missing = [c for c in _REQUIRED if c not in v.dtype.names]
+        if missing:
+            raise InputError(f"{path}: missing PLY vertex properties {missing}; a samples PLY needs "
+                             f"{', '.join(_REQUIRED)} (got {', '.join(v.dtype.names)})")
+        colors_have = [c for c in ("red", "green", "blue") if c in v.dtype.names]
+        if colors_have and len(colors_have) != 3:
+            raise InputError(f"{path}: colour properties must be red, green and blue together, got {colors_have}")
         meta = read_json(Path(directory) / "meta.json")
-        colors = np.stack([v[c] for c in ("red", "green", "blue")], 1) / 255.0 if "red" in v.dtype.names else None
+        absent = [k for k in ("part_names", "units", "frame") if k not in meta]
+        if absent:
+            raise InputError(f"{Path(directory) / 'meta.json'}: missing {absent} (expected part_names, units, frame)")
+        colors = np.stack([v[c] for c in ("red", "green", "blue")], 1) / 255.0 if colors_have else None
         return cls(np.stack([v["x"], v["y"], v["z"]], 1), np.stack([v["nx"], v["ny"], v["nz"]], 1),
                    v["part_id"], v["face_id"], v["spacing"], colors, meta["part_names"], meta["units"], meta["frame"])
