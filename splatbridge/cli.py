@@ -133,7 +133,9 @@ def _cmd_nodes(verbose: bool, refresh: bool = False) -> None:
     con = Console()
     con.print(t)
     if verbose:
-        pt = Table(title="plugins (entry point group splatbridge.nodes)")
+        from .registry import GROUP
+
+        pt = Table(title=f"plugins (entry point group {GROUP})")
         for col in ("entry point", "module", "distribution", "version", "ops", "status"):
             pt.add_column(col, overflow="fold")
         for p in reg.plugins:

@@ -2,9 +2,11 @@
 input/output kinds, source modules and files), stored so that they run without importing the methods
 (torch, Warp, OCP).
 
-The manifest is built by importing every plugin once (``registry.discover``), on first use after an
-install or a source change, and stored as ``<cache root>/manifests/<key>.json``. The key covers the entry
-points of ``splatbridge.nodes`` / ``splatbridge.artifacts`` with their distributions and versions, the
+The manifest is built by importing every plugin once (``registry.discover``): at install (``make`` runs
+``splatbridge nodes --refresh``), else on first use after an install or a source change, and stored as
+``<cache root>/manifests/<key>.json``. The key covers the entry points of the node and artifact groups
+(``registry.GROUP`` / ``ARTIFACT_GROUP``) with their distributions and versions, the installed
+distributions' metadata folders (name and version), the
 ``SPLATBRIDGE_PLUGINS`` / ``SPLATBRIDGE_DISABLE_PLUGINS`` settings, and the content of every source file
 of the plugin packages and of the engine (read as files, not imported). A manifest with a plugin import
 error is not stored (the error may be fixed by installing something the key cannot see).
@@ -13,6 +15,10 @@ Params models are rebuilt from the manifest (types as expressions over builtins 
 list / tuple / dict, constraints as pydantic ``Field`` arguments) and checked against the real model's
 JSON schema when the manifest is built; an op whose model cannot be rebuilt exactly is marked, and its
 module is imported when its params are validated. Anything else (``spec.fn``) imports the module too.
+
+Each op also carries its code identity as the runner computes it (module hashes, dependency versions,
+``__key_settings__`` values) with the stat of every file read, so ``explain`` computes a run's keys
+without importing the methods; a changed file makes that op fall back to importing its module.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Registry of ops: built-ins and third-party plugins, both discovered through entry points.
 
-Entry-point group ``splatbridge.nodes``: each entry point names a module whose import registers ops
+Entry-point group ``GROUP`` (the DESIGN contract name): each entry point names a module whose import registers ops
 (``@node``). One broken plugin never breaks the others: its import error is recorded and reported once.
 Two distributions claiming one op name is an error naming both. ``SPLATBRIDGE_DISABLE_PLUGINS=1``
 turns off every third-party plugin, ``=name,name`` the named entry points / distributions.
