@@ -4,7 +4,8 @@ read into a RenderSet of the photos with their Cameras.
 Conventions (docs/conventions.md): Cameras are w2c with OpenCV axes, pixel centres at +0.5; downscaling by
 d divides fx, fy, cx, cy by d exactly (the image is box-filtered to W/d x H/d). Alpha (RGBA PNG) becomes
 ``RenderSet.mask`` and ``alpha``, and rgb is composited over ``background``; images without alpha have
-mask 1. Layouts and capture advice: docs/photos.md.
+no mask. With alpha, ``extras['unmasked_rgb']`` (C, H, W, 3) uint8 keeps the photo's own colour under the
+mask too (a capture's background texture), which ``sfm.colmap`` matches on. Layouts and capture advice: docs/photos.md.
 """
 
 from __future__ import annotations
@@ -120,7 +121,10 @@ def _render_set(rgbs, alphas, cams: Cameras, background) -> RenderSet:
     masks = [np.ones(r.shape[:2], np.float32) if a is None else a for r, a in zip(rgbs, alphas)]
     rgb = np.stack([r * m[..., None] + bg * (1 - m[..., None]) for r, m in zip(rgbs, masks)])
     mask = np.stack(masks)
-    return RenderSet(rgb, mask, cameras=cams, mask=mask if has_mask else None)
+    extras = {}
+    if has_mask:  # the photo as taken (what is under alpha 0 too): sfm.colmap matches on it, not on the cut-out
+        extras["unmasked_rgb"] = np.stack([np.clip(np.round(r * 255), 0, 255).astype(np.uint8) for r in rgbs])
+    return RenderSet(rgb, mask, cameras=cams, mask=mask if has_mask else None, extras=extras)
 
 
 def _scale(cams: Cameras, factor: int) -> Cameras:

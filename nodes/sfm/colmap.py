@@ -99,9 +99,10 @@ def colmap(
         tmp = Path(tmp)
         img_dir = tmp / "images"
         img_dir.mkdir()
+        raw = images.extras.get("unmasked_rgb")  # images.load keeps the uncut photo: its background has texture
         for i, n in enumerate(flat):
-            Image.fromarray(np.clip(np.round(images.rgb[i] * 255), 0, 255).astype(np.uint8)).save(
-                img_dir / Path(n).with_suffix(".png"))
+            u8 = raw[i] if raw is not None else np.clip(np.round(images.rgb[i] * 255), 0, 255).astype(np.uint8)
+            Image.fromarray(np.asarray(u8, np.uint8)).save(img_dir / Path(n).with_suffix(".png"))
         flat = [str(Path(n).with_suffix(".png")) for n in flat]
         db = tmp / "database.db"
         ro = pycolmap.ImageReaderOptions()
@@ -144,20 +145,23 @@ def colmap(
                 "mean_reprojection_error_px": float(rec.compute_mean_reprojection_error()),
                 "points": int(len(pts)), "camera_model": ccam.model, "camera_params": ccam.params}
     rgb = [images.rgb[i] for i in keep]
+    alpha = [images.alpha[i] for i in keep]
+    mask = None if images.mask is None else [images.mask[i] for i in keep]
     k = ccam.intrinsics + [ccam.width, ccam.height]
     if ccam.distorted:
         from splatbridge.nodes.images.load import _undistort
 
         rgb, k = _undistort(rgb, ccam, [Path(names[keep[0]])])
+        # alpha and mask through the same warp (as grey images; 8-bit like the photos)
+        alpha = [a[..., 0] for a in _undistort([np.repeat(a[..., None], 3, -1) for a in alpha], ccam, [Path(names[keep[0]])])[0]]
+        if mask is not None:
+            mask = [m[..., 0] for m in _undistort([np.repeat(m[..., None], 3, -1) for m in mask], ccam, [Path(names[keep[0]])])[0]]
     w2c, pts, (s, R, t) = normalise(w2c, pts, camera_distance)
     info["normalisation"] = {"scale": float(s), "rotation": R.tolist(), "translation": t.tolist()}
     log.info("sfm.colmap: %d/%d registered, mean reprojection error %.3f px, %d points",
              len(keep), C, info["mean_reprojection_error_px"], len(pts))
     cams = Cameras(w2c, k[0], k[1], k[2], k[3], int(k[4]), int(k[5]), [names[i] for i in keep], "z_up")
-    same_size = (int(k[4]), int(k[5])) == (images.rgb.shape[2], images.rgb.shape[1])
-    mask = images.mask[keep] if images.mask is not None and same_size else None
-    alpha = images.alpha[keep] if same_size else np.ones((len(keep), int(k[5]), int(k[4])), np.float32)
-    return RenderSet(np.stack(rgb), alpha, cameras=cams, mask=mask, info=info,
+    return RenderSet(np.stack(rgb), np.stack(alpha), cameras=cams, mask=None if mask is None else np.stack(mask), info=info,
                      extras={"sfm_points": pts, "sfm_colors": cols.astype(np.float32)})
 
 

@@ -46,8 +46,14 @@ def umeyama(src: np.ndarray, dst: np.ndarray):
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory):
     cap = captures().session_capture(tmp_path_factory, **SIZE)
-    photos = load(path=str(cap.root / "colmap"), test_every=0)
+    # the NeRF layout: masked photos (object over black) that keep the uncut photo for matching
+    photos = load(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
+    assert photos.mask is not None and "unmasked_rgb" in photos.extras
     return cap, colmap(photos, camera_distance=RADIUS_MM, max_features=3000)
+
+
+def _idx(cap, names):
+    return [cap.names.index(Path(n).name) for n in names]
 
 
 def test_sfm_matches_true_cameras(solved):
@@ -55,7 +61,7 @@ def test_sfm_matches_true_cameras(solved):
     info = out.info
     assert info["registered"] >= 0.8 * info["total"] and info["total"] == len(cap.names)
     assert 0 < info["mean_reprojection_error_px"] < 1.0
-    idx = [cap.names.index(n) for n in out.cameras.names]
+    idx = _idx(cap, out.cameras.names)
     est_c2w, true_c2w = out.cameras.c2w, np.linalg.inv(cap.w2c[idx])
     s, R, t = umeyama(est_c2w[:, :3, 3], true_c2w[:, :3, 3])
     pos_err = np.linalg.norm((s * (R @ est_c2w[:, :3, 3].T)).T + t - true_c2w[:, :3, 3], axis=1)
@@ -70,16 +76,27 @@ def test_sfm_matches_true_cameras(solved):
     assert abs(centre - RADIUS_MM) < 1e-6
     # intrinsics: the one shared focal length, undistorted (SIMPLE_RADIAL estimated k1 ~ 0)
     assert abs(out.cameras.fx[0] - cap.fx) < 0.02 * cap.fx
+    # the masks went through the same undistortion: they still cover the true object's pixels
+    truth = np.load(cap.root / "truth.npz")["mask"]
+    assert out.mask.shape == out.rgb.shape[:3]
+    for j, i in enumerate(idx[:3]):
+        m = out.mask[j] > 0.5
+        assert abs(m.sum() / truth[i].sum() - 1) < 0.05
 
 
-def test_sfm_points_lie_on_the_scene(solved):
-    """Sparse points, mapped into the true frame, lie on the part or the mat (z ~ 0)."""
+def test_sfm_points_lie_on_the_scene(solved, tmp_path):
+    """Sparse points, mapped into the true frame, lie on the part or the mat (z ~ 0); they and the info
+    survive the RenderSet's save / load (the cache's path)."""
     import trimesh
 
     cap, out = solved
-    sp = points(out)
+    out.save(tmp_path)
+    back = RenderSet.load(tmp_path)
+    assert back.info["registered"] == out.info["registered"]
+    np.testing.assert_array_equal(back.extras["sfm_points"], out.extras["sfm_points"])
+    sp = points(back)
     assert len(sp) > 200 and sp.colors is not None and sp.colors.shape == (len(sp), 3)
-    idx = [cap.names.index(n) for n in out.cameras.names]
+    idx = _idx(cap, out.cameras.names)
     s, R, t = umeyama(out.cameras.c2w[:, :3, 3], np.linalg.inv(cap.w2c[idx])[:, :3, 3])
     p = (s * (R @ sp.points.T)).T + t
     mesh = trimesh.load(cap.mesh_path)
