@@ -7,7 +7,7 @@ Settings were chosen on the capture of seed TUNE_SEED; seed REPORT_SEED (other t
 is the held-out capture; both are printed. The fitting section of the same results file is benchmarks/photos.py.
 
     python benchmarks/photos_sfm.py          # 24 views of 320x240, both seeds; writes results/photos.md (sfm section)
-    python benchmarks/photos_sfm.py --tiny   # 12 views of 200x150, seed 0; writes results/photos_tiny.md
+    python benchmarks/photos_sfm.py --tiny   # 20 views of 256x192, seed 0; writes results/photos_tiny.md
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ sys.path.insert(0, str(HERE.parent / "tests" / "support"))
 
 TUNE_SEED, REPORT_SEED = 1, 0
 FULL = dict(n_views=24, width=320, height=240)
-TINY = dict(n_views=12, width=200, height=150)
+TINY = dict(n_views=20, width=256, height=192)  # as tests/nodes/test_sfm.py; 12 views or 200x150 do not register
 SFM = dict(camera_model="SIMPLE_RADIAL", max_features=4000, camera_distance=190.0)
 
 
