@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._triangles import closest_on_triangles
+
 SMOOTH_SIGMA_VOXELS = 0.6  # Gaussian blur of the 0/1 solid before marching cubes: no staircase, < 1 voxel shift
 PAD_VOXELS = 3  # empty border so the flood fill reaches around everything
 PROJECT_CANDIDATES = 8  # triangles (nearest centroids) tried per projected vertex
@@ -33,34 +35,6 @@ def surface_points(V: np.ndarray, F: np.ndarray, spacing: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _closest_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Closest point to each P (..., 3) on triangle (A, B, C) (..., 3) (Ericson, Real-Time Collision Detection 5.1.5)."""
-    ab, ac, ap = B - A, C - A, P - A
-    d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
-    bp = P - B
-    d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
-    cp = P - C
-    d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    den = va + vb + vc
-    den = np.where(np.abs(den) > 1e-300, den, 1e-300)
-    v, w = vb / den, vc / den
-    out = A + ab * v[..., None] + ac * w[..., None]  # interior
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-    regions = [  # later entries win: edges, then vertices (Voronoi regions of the triangle)
-        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), A + ab * np.nan_to_num(t_ab)[..., None]),
-        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), A + ac * np.nan_to_num(t_ac)[..., None]),
-        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), B + (C - B) * np.nan_to_num(t_bc)[..., None]),
-        ((d1 <= 0) & (d2 <= 0), A), ((d3 >= 0) & (d4 <= d3), B), ((d6 >= 0) & (d5 <= d6), C),
-    ]
-    for mask, q in regions:
-        out = np.where(mask[..., None], q, out)
-    return out
-
-
 def closest_points(V: np.ndarray, F: np.ndarray, P: np.ndarray) -> np.ndarray:
     """(P, 3) closest points on the mesh (V, F) to P, among the triangles with the nearest centroids."""
     from scipy.spatial import cKDTree
@@ -69,7 +43,7 @@ def closest_points(V: np.ndarray, F: np.ndarray, P: np.ndarray) -> np.ndarray:
     k = min(PROJECT_CANDIDATES, len(F))
     _, cand = cKDTree(T.mean(1)).query(P, k=k, workers=2)
     cand = cand.reshape(len(P), k)
-    Q = _closest_on_triangles(P[:, None, :], T[cand, 0], T[cand, 1], T[cand, 2])
+    Q = closest_on_triangles(P[:, None, :], T[cand, 0], T[cand, 1], T[cand, 2])
     best = np.argmin(((Q - P[:, None, :]) ** 2).sum(-1), axis=1)
     return Q[np.arange(len(P)), best]
 

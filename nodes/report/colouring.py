@@ -10,6 +10,8 @@ import numpy as np
 
 from splatbridge.artifacts import Mesh, Primitives, SurfaceSamples
 
+from .._triangles import closest_on_triangles
+
 # surface types (Mesh.cad_faces / B-rep faces) and primitive types, plus "none" (no primitive explains it)
 TYPE_ORDER = ("plane", "cylinder", "cone", "sphere", "torus", "bspline", "other", "none")
 TYPE_COLOURS = {  # RGB in [0, 1]; Tableau 10 hues, so colour-blind readers still tell the main four apart
@@ -67,31 +69,8 @@ def surface_samples(mesh: Mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.n
 
 
 def _point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Exact Euclidean distance from points p to triangles (a, b, c), all (..., 3) (Ericson, RTCD 5.1.5)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
-    bp = p - b
-    d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
-    cp = p - c
-    d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        q = a + ab * v[..., None] + ac * w[..., None]  # inside the face
-        # edge regions
-        t_ab = np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0)
-        t_ac = np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0)
-        t_bc = np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0)
-    q = np.where(((vc <= 0) & (d1 >= 0) & (d3 <= 0))[..., None], a + ab * t_ab[..., None], q)
-    q = np.where(((vb <= 0) & (d2 >= 0) & (d6 <= 0))[..., None], a + ac * t_ac[..., None], q)
-    q = np.where(((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0))[..., None], b + (c - b) * t_bc[..., None], q)
-    # vertex regions
-    q = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, q)
-    q = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, q)
-    q = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, q)
-    return np.linalg.norm(p - q, axis=-1)
+    """Exact Euclidean distance from points p to triangles (a, b, c), all (..., 3)."""
+    return np.linalg.norm(p - closest_on_triangles(p, a, b, c), axis=-1)
 
 
 def distance_to_surface(points: np.ndarray, reference: Mesh, *, n_samples: int = REFERENCE_SAMPLES,
