@@ -1,5 +1,9 @@
 """reverse.brep: fitted primitives -> analytic B-rep faces, trimmed against each other, sewn to a shell/solid.
 
+First (``cells``, default) the grown faces, faces for the samples no primitive holds and a box cut space into
+cells (cells.py); the boundary of the cells the oriented samples vote inside is a closed solid by construction.
+When that gives no trusted solid, the General Fuse path below runs.
+
 Each primitive becomes one analytic OCP face (plane, cylinder, cone, sphere, torus or B-spline patch)
 covering its inlier region plus a margin. OCP's General Fuse intersects all faces with each other, which
 splits every face along its curves of intersection with its neighbours (the B-rep edges). A fragment is
