@@ -126,12 +126,13 @@ def hull_points(images: RenderSet, cams: Cameras, resolution: int) -> tuple[np.n
     inside = np.ones(len(grid), bool)
     seen = np.zeros(len(grid), np.int32)
     H, W = images.alpha.shape[1:]
+    masks = images.mask if getattr(images, "mask", None) is not None else images.alpha  # photos: mask; renders: alpha
     for i in range(len(cams)):
         u, v, z = _project(cams, i, grid)
         ui, vi = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
         vis = (z > 0) & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
         m = np.zeros(len(grid), np.float32)
-        m[vis] = images.alpha[i][vi[vis], ui[vis]]
+        m[vis] = masks[i][vi[vis], ui[vis]]
         inside &= ~vis | (m >= MASK_INSIDE)
         seen += vis
     inside &= seen > 0
@@ -165,7 +166,7 @@ def from_masks(
     units: Annotated[str, Field(description="units of the cameras' frame, recorded on the Gaussians")] = "mm",
 ) -> Gaussians:
     """Visual-hull init for given cameras without SfM points: voxels of the box the cameras look at that
-    project inside every mask (RenderSet.alpha >= 0.5) seeing them, kept on the hull's surface, coloured
+    project inside every mask (RenderSet.mask, else alpha, >= 0.5) seeing them, kept on the hull's surface, coloured
     by the mean of the images there; then the 3DGS k-NN scale rule (``gaussians.from_points``).
 
     Needs masks: images whose alpha is 1 everywhere give the whole box's surface, a poor start."""

@@ -1,0 +1,20 @@
+name: photos_cameras
+description: "Sweep: the capture's own cameras vs cameras estimated by sfm.colmap, the same photos → Gaussians → fit → TSDF mesh; held-out PSNR (images) and the mesh's size (surface). Run with -m params.path=DIR."
+params: {path: tests/data/captures/bracket64/nerf, cameras: photos, background: [0.0, 0.0, 0.0], iterations: 3000, test_every: 8, hull: 64, resolution: 160}
+nodes:
+  photos:   {op: images.load, params: {path: "${params.path}", background: "${params.background}"}}
+  sfm:      {op: sfm.colmap, inputs: {images: photos}}
+  cameras:  {op: cameras.of_images, inputs: {images: "${params.cameras}"}}
+  init:     {op: gaussians.from_masks, inputs: {images: "${params.cameras}", cameras: cameras}, params: {resolution: "${params.hull}"}}
+  fitted:   {op: fit.gaussians, inputs: {gaussians: init, cameras: cameras, target: "${params.cameras}"},
+             params: {iterations: "${params.iterations}", test_every: "${params.test_every}", background: "${params.background}",
+                      random_background: true, mask_loss: 0.1, sh_increase_every: 500, densify_from: 200, densify_every: 200, lr_sh: 0.005}}
+  pred:     {op: render.gaussians, inputs: {gaussians: fitted, cameras: cameras}, params: {background: "${params.background}"}}
+  images:   {op: evaluate.images, inputs: {pred: pred, target: "${params.cameras}"}, params: {test_every: "${params.test_every}"}}
+  surface:  {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}"}}
+  diagnosis: {op: diagnose.mesh, inputs: {mesh: surface}}
+outputs: [images, diagnosis]
+hydra:
+  sweeper:
+    params:
+      params.cameras: photos,sfm
