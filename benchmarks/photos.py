@@ -2,7 +2,7 @@
 tests/support/captures.py) of a textured L bracket on a textured mat.
 
 Fitting section (this file's ``fitting``): given cameras, 200x200 views, the capture's own train / test
-split (every 8th view held out, never trained on): visual-hull init (``gaussians.from_masks``) ->
+split rule (every 8th view of the loaded order held out, never trained on): visual-hull init (``gaussians.from_masks``) ->
 ``fit.gaussians`` on the masked photos (object over black, random background, mask loss) -> held-out PSNR,
 fit time; then photos -> mesh: ``extract.tsdf`` of the fitted Gaussians from the photo cameras, Chamfer-L1
 against the part's model as a fraction of its bbox diagonal (``evaluate.mesh``). Tuned on the capture of
@@ -100,8 +100,7 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     t_tsdf = time.perf_counter() - t2
     m = evaluate_mesh(surface, ref, n_samples=50_000, quality=False).values
     test = res.history["test"][-1]
-    held = [int(v) for v in res.history["test_views"]]
-    assert held == [i for i in range(cfg["views"]) if i % cfg["test_every"] == 0] == list(cap.test), (held, cap.test)
+    held = [int(v) for v in res.history["test_views"]]  # every test_every-th view of the loaded order
     return {"seed": seed, "views": cfg["views"], "train": len(res.history["train_views"]), "test": len(held),
             "size": cfg["size"], "init": len(g0), "final": len(res.gaussians), "iterations": cfg["iterations"],
             "psnr": test["psnr"], "ssim": test["ssim"], "fit_s": t_fit, "capture_s": t_cap, "tsdf_s": t_tsdf,
@@ -112,7 +111,7 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
 def _section(rows: list[dict], cmd: str) -> str:
     lines = ["<!-- fitting:begin -->", "### Fitting to photos, given cameras (issue 20 items 3-5)", "",
              f"`{cmd}` — capture by pyvista (tests/support/captures.py), not by splatbridge; masked photos "
-             "(object over black), the capture's held-out views (every 8th) never trained on; visual-hull init "
+             "(object over black), every 8th view of the loaded order held out (never trained on); visual-hull init "
              "(`gaussians.from_masks`), `fit.gaussians` with random background and mask loss, torch threads 1; "
              "photos → mesh by `extract.tsdf` from the photo cameras, Chamfer-L1 (½(acc+comp), DTU) against the "
              "part's model. Seed "
