@@ -15,7 +15,8 @@ from pydantic import Field
 
 from splatbridge import InputError, InputPath, NodeError, atomic, node
 from splatbridge.artifacts import Cameras, Metrics
-from splatbridge.artifacts.cameras import read_colmap_text, read_transforms_json, write_colmap_text, write_transforms_json
+from splatbridge.artifacts.cameras import (read_colmap_binary, read_colmap_text, read_transforms_json, write_colmap_text,
+                                           write_transforms_json)
 
 
 def find_camera_file(path: Path) -> tuple[str, Path]:
@@ -34,8 +35,7 @@ def find_camera_file(path: Path) -> tuple[str, Path]:
             if (sub / "cameras.txt").is_file():
                 return "colmap", sub
             if (sub / "cameras.bin").is_file():
-                raise InputError(f"{sub}: binary COLMAP model (cameras.bin) is not supported; convert it with "
-                                 f"'colmap model_converter --input_path {sub} --output_path {sub} --output_type TXT'")
+                return "colmap", sub
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
     raise InputError(f"{path}: found no transforms.json, transforms_train.json or COLMAP cameras.txt "
@@ -59,8 +59,11 @@ def load(
     if p.is_file():
         p = p.parent
     for sub in (p / "sparse" / "0", p / "sparse"):
-        if not (p / "cameras.txt").exists() and (sub / "cameras.txt").exists():
+        if not (p / "cameras.txt").exists() and not (p / "cameras.bin").exists() and (
+                (sub / "cameras.txt").exists() or (sub / "cameras.bin").exists()):
             p = sub
+    if (p / "cameras.bin").exists():
+        return read_colmap_binary(p, frame=frame or "z_up")
     return read_colmap_text(p, frame=frame or "z_up")
 
 

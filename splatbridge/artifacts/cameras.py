@@ -1,5 +1,6 @@
 """The Cameras artifact (pinhole, w2c OpenCV) and its file formats: NeRF-synthetic / nerfstudio
-``transforms.json`` and COLMAP text models. Frame and axis conventions are in ``frames``.
+``transforms.json`` and COLMAP text and binary models (the binary parser, which keeps distortion, is
+``colmap.py``). Frame and axis conventions are in ``frames``.
 
 Conventions (docs/conventions.md): ``Cameras.w2c`` is world->camera with OpenCV axes (x right, y down,
 z forward); ``transforms.json`` stores per frame ``transform_matrix`` = camera->world with OpenGL axes
@@ -524,4 +525,30 @@ def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
     return Cameras(np.stack(w2cs), k[:, 0], k[:, 1], k[:, 2], k[:, 3], w, h, names, frame)
 
 
-__all__ = ["Cameras", "write_transforms_json", "read_transforms_json", "write_colmap_text", "read_colmap_text"]
+def read_colmap_binary(folder, *, frame: str = "z_up") -> Cameras:
+    """Read a COLMAP binary model (``cameras.bin`` + ``images.bin`` in ``folder``) into Cameras, images in
+    file order. Like ``read_colmap_text``: pinhole models, or distorted ones only when their distortion is
+    0 (``images.load`` undistorts the others). The parser is ``splatbridge.artifacts.colmap``."""
+    from .colmap import _read_cameras_bin, _read_images_bin
+
+    folder = Path(folder)
+    if frame not in FRAMES:
+        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
+    cams = _read_cameras_bin(folder / "cameras.bin")
+    images = _read_images_bin(folder / "images.bin")
+    problems = [f"camera {cid} ({c.model}) has nonzero distortion {c.distortion}; only undistorted pinhole "
+                f"cameras are supported here (images.load undistorts)" for cid, c in cams.items() if c.distorted]
+    problems += [f"image {im.name!r}: CAMERA_ID {im.camera_id} is not in cameras.bin"
+                 for im in images if im.camera_id not in cams]
+    sizes = sorted({(cams[im.camera_id].width, cams[im.camera_id].height) for im in images if im.camera_id in cams})
+    if len(sizes) > 1:
+        problems.append(f"all images must share one camera size, got {sizes}")
+    _raise(folder / "images.bin", problems)
+    k = np.array([cams[im.camera_id].intrinsics for im in images])
+    (w, h), = sizes
+    return Cameras(np.stack([im.w2c for im in images]), k[:, 0], k[:, 1], k[:, 2], k[:, 3], w, h,
+                   [im.name for im in images], frame)
+
+
+__all__ = ["Cameras", "write_transforms_json", "read_transforms_json", "write_colmap_text", "read_colmap_text",
+           "read_colmap_binary"]

@@ -202,3 +202,20 @@ def test_renderset_with_mask_saves_and_old_files_load(cap, tmp_path):
     (tmp_path / "p").mkdir()
     plain.save(tmp_path / "p")
     assert "mask" not in np.load(tmp_path / "p" / "renders.npz").files and RenderSet.load(tmp_path / "p").mask is None
+
+
+def test_cameras_load_reads_binary_and_names_damage(cap, tmp_path):
+    from splatbridge.nodes.cameras.io import load as cameras_load
+
+    root = tmp_path / "c"
+    shutil.copytree(cap.root / "colmap" / "sparse", root / "sparse")
+    for f in (root / "sparse" / "0").glob("*.txt"):
+        f.unlink()
+    cams = cameras_load(path=str(root))
+    assert cams.names == cap.names
+    np.testing.assert_allclose(cams.w2c, cap.w2c, atol=1e-12)
+    np.testing.assert_allclose([cams.fx[0], cams.fy[0], cams.cx[0], cams.cy[0]], [cap.fx, cap.fy, cap.cx, cap.cy])
+    data = (root / "sparse" / "0" / "images.bin").read_bytes()
+    (root / "sparse" / "0" / "images.bin").write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match=r"images.bin: .*(truncated|damaged)"):
+        cameras_load(path=str(root))
