@@ -16,7 +16,7 @@ from splatbridge import InputError
 from splatbridge.artifacts.colmap import read_model
 from splatbridge.nodes.images.load import load
 
-SIZE = dict(n_views=12, width=200, height=150)
+SIZE = dict(n_views=20, width=256, height=192)  # as tests/nodes/test_sfm.py: one render per session
 
 
 def captures():
@@ -112,7 +112,7 @@ def test_downscale_uses_images_2_or_resizes(cap, tmp_path):
     pre = load(path=str(root), downscale=2, test_every=0)
     np.testing.assert_allclose(pre.rgb[..., 0], 1.0)
     Image.new("RGB", (10, 10)).save(root / "images_2" / cap.names[5])
-    with pytest.raises(InputError, match=r"images_2/r_005.png: 10x10 pixels.*declares 100x75"):
+    with pytest.raises(InputError, match=r"images_2/r_005.png: 10x10 pixels.*declares 128x96"):
         load(path=str(root), downscale=2, test_every=0)
 
 
@@ -171,7 +171,7 @@ def test_bad_images_are_named(cap, tmp_path):
     with pytest.raises(InputError, match=r"r_001.png: not a readable image"):
         load(path=str(root))
     Image.new("RGB", (cap.width + 2, cap.height)).save(root / "images" / cap.names[1])
-    with pytest.raises(InputError, match=r"r_001.png: 202x150 pixels, but .* declares 200x150"):
+    with pytest.raises(InputError, match=r"r_001.png: 258x192 pixels, but .* declares 256x192"):
         load(path=str(root))
     img = Image.open(cap.root / "colmap" / "images" / cap.names[1])
     exif = Image.Exif()
