@@ -76,6 +76,25 @@ def _rows_table(name: str, rows: list[dict]) -> str:
             f"{html.escape(name)}</summary>{table}</details>")
 
 
+def _face_type_summary(rows: list[dict]) -> str:
+    """Per CAD face type (evaluate.primitives' faces table: type, pred, area): faces, CAD area, and the area
+    found with the right type, found with another type, and missed (no primitive)."""
+    per: dict = {}
+    for r in rows:
+        t = str(r.get("type"))
+        e = per.setdefault(t, [0, 0.0, 0.0, 0.0, 0.0])
+        a = float(r.get("area") or 0.0)
+        e[0] += 1
+        e[1] += a
+        pred = r.get("pred")
+        e[2 if pred == r.get("type") else (4 if pred in (None, "", "none") else 3)] += a
+    body = "".join(f"<tr><td>{html.escape(t)}</td><td>{n}</td><td>{_fmt(a)}</td><td>{_fmt(ok)} ({100 * ok / max(a, 1e-300):.0f} %)"
+                   f"</td><td>{_fmt(wrong)}</td><td>{_fmt(miss)}</td></tr>"
+                   for t, (n, a, ok, wrong, miss) in sorted(per.items(), key=lambda kv: -kv[1][1]))
+    return ('<table class="summary" data-table="faces_by_type"><tr><th>CAD type</th><th>faces</th><th>area</th>'
+            "<th>found, right type</th><th>found as another type</th><th>missed</th></tr>" + body + "</table>")
+
+
 def _table_summary(name: str, rows: list[dict]) -> str:
     """Per column: counts of each value (text / bool columns with few values) or mean / min / max (numbers)."""
     cols = list(dict.fromkeys(k for r in rows for k in r))
@@ -313,6 +332,8 @@ def html_report(gt: RenderSet | None = None, pred: RenderSet | None = None, imag
             body += _primitive_pictures(files, reference, extracted, samples, primitives, m)
         body.append(_values_table(label, m))
         for tname, rows in m.tables.items():
+            if key == "primitive_metrics" and tname == "faces":
+                body.append("<h3>faces by type</h3>" + _face_type_summary(rows))
             body.append(f"<h3>{html.escape(tname)}</h3>" + _rows_table(tname, rows))
         body += [f'<pre class="note">{html.escape(n)}</pre>' for n in m.notes]
         contents.append((key, label))
