@@ -7,6 +7,8 @@ the tet point count after thinning (max_points) and the time.
 
     python benchmarks/extract_delaunay_memory.py              # 100 k and 1 M
     python benchmarks/extract_delaunay_memory.py --n 20000    # quick
+    python benchmarks/extract_delaunay_memory.py --points-only --n 1000000 --no-write
+        # only the O(N) stage (tet points + box filter + voxel thinning), fresh process, same code as the node
 """
 
 from __future__ import annotations
@@ -72,21 +74,47 @@ def _child(n: int) -> dict:
             "points": counts.get("points"), "faces": len(m.faces)}
 
 
+def _child_points(n: int) -> dict:
+    """Peak RSS of extract.delaunay's O(N) point stage alone (what grows with N besides the rasteriser)."""
+    from splatbridge.nodes.cameras.orbit import orbit
+    from splatbridge.nodes.extract import delaunay as D
+    from splatbridge.nodes.extract.views import intrinsics_of, opacities, scene_box
+    from splatbridge.artifacts import Mesh
+
+    g = sphere_gaussians(n)
+    box = Mesh(np.array([[-50, -50, -50], [50, 50, 50], [50, -50, 0.0]]), np.array([[0, 1, 2]]), units="mm")
+    cams = orbit(box, n_views=12)
+    keep = opacities(g) >= 0.1
+    lo, hi = scene_box(g)
+    dist = np.linalg.norm(cams.c2w[:, :3, 3] - 0.5 * (lo + hi), axis=1).mean()
+    footprint = float(dist / (2.0 * intrinsics_of(cams)[:, 0].mean()))  # render_scale 2, as the node
+    base = _vmhwm_mb()
+    t0 = time.perf_counter()
+    pad = 0.05 * np.linalg.norm(hi - lo)
+    P = D.tet_points(g, keep, 3.0)
+    P = P[np.all((P >= lo - pad) & (P <= hi + pad), axis=1)]
+    sel = D.thin(P, 200_000 - 8, cell0=0.25 * footprint)
+    return {"n": n, "seconds": time.perf_counter() - t0, "peak_mb": _vmhwm_mb(), "base_mb": base,
+            "points": int(len(sel)), "faces": 0}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="*", default=[100_000, 1_000_000])
     ap.add_argument("--child", type=int, default=None)
+    ap.add_argument("--points-only", action="store_true", help="measure only the O(N) point stage")
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument("--tiny", action="store_true", help="one small N, nothing written (CI smoke run)")
     a = ap.parse_args(argv)
     if a.tiny:
         a.n, a.no_write = [2000], True
     if a.child is not None:
-        print(json.dumps(_child(a.child)))
+        print(json.dumps(_child_points(a.child) if a.points_only else _child(a.child)))
         return 0
     rows = []
     for n in a.n:
-        out = subprocess.run([sys.executable, __file__, "--child", str(n)], capture_output=True, text=True)
+        out = subprocess.run([sys.executable, __file__, "--child", str(n)] + (["--points-only"] if a.points_only else []),
+                             capture_output=True, text=True)
         if out.returncode:
             print(out.stderr[-3000:])
             return 1
@@ -97,7 +125,7 @@ def main(argv=None):
     table = ("| Gaussians | tet points (after thinning) | peak RSS MB | RSS before the call MB | added by extract.delaunay MB "
              "| faces | s |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows))
     print(table)
-    if not a.no_write:
+    if not a.no_write and not a.points_only:
         text = RESULTS.read_text() if RESULTS.exists() else ""
         head, _, rest = text.partition(MARKER)
         tail = rest.split("\n## ", 1)[1] if "\n## " in rest else ""
