@@ -68,7 +68,7 @@ def _key_cost(reg, repeat: int) -> list[str]:
             f"on the first run of a process (parsing every source, reading distribution metadata)"]
 
 
-STARTUP = [["validate", "bridge"], ["nodes"], ["describe", "fit.gaussians"], ["graphs"]]
+STARTUP = [["validate", "bridge"], ["explain", "bridge"], ["nodes"], ["describe", "fit.gaussians"], ["graphs"]]
 _IMPORTED = ("import sys; from splatbridge.cli import main; main({argv!r}); "
              "print('heavy:', sorted(m for m in ('torch', 'warp', 'OCP', 'pymeshlab', 'build123d') if m in sys.modules))")
 
