@@ -35,7 +35,7 @@ class SdfConfig(BaseModel):
     time_budget_s: Annotated[float | None, Field(gt=0, description="stop after this many seconds of training; None = run all steps")] = None
     rays: Annotated[int, Field(ge=16, le=65536, description="rays per step, drawn from all training views")] = 512
     lr: Annotated[float, Field(gt=0, description="Adam learning rate (hash tables and MLPs)")] = 1e-2
-    s_lr: Annotated[float, Field(gt=0, description="Adam learning rate of log inv_s (the logistic sharpness)")] = 3e-2
+    s_lr: Annotated[float, Field(gt=0, description="Adam learning rate of log inv_s (the logistic sharpness)")] = 1e-2
     march_steps: Annotated[int, Field(ge=16, le=4096, description="ray-marching steps across the cube side (sample spacing 2/march_steps u)")] = 256
     max_samples: Annotated[int, Field(ge=4, le=4096, description="at most this many (the first) occupied samples per ray")] = 48
     n_levels: Annotated[int, Field(ge=1, le=24, description="hash-grid levels")] = 12

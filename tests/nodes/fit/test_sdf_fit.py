@@ -15,8 +15,8 @@ from splatbridge.nodes.render.mesh_render import render_mesh  # noqa: E402
 
 RADIUS = 20.0
 # small enough for CI: 8 views of 48², a 4-level grid
-TINY = dict(rays=128, max_samples=24, n_levels=4, log2_table=14, finest_resolution=64, occupancy_resolution=32,
-            hidden=32, hull_steps=60, volume_resolution=64, threads=2)
+TINY = dict(rays=256, max_samples=32, n_levels=4, log2_table=14, finest_resolution=64, occupancy_resolution=32,
+            hidden=32, hull_steps=100, volume_resolution=64, threads=2)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,7 @@ def sphere_views():
 
 def test_sphere_radius_error_below_half_percent(sphere_views):
     _, cams, target = sphere_views
-    vol = fit_sdf_node(target, cams, steps=150, seed=0, **TINY)
+    vol = fit_sdf_node(target, cams, steps=200, seed=0, **TINY)
     assert vol.quantity == "sdf" and vol.values.shape == (64, 64, 64)
     m = marching_cubes(vol, keep_components=1)
     r = np.linalg.norm(m.vertices, axis=1)  # the icosphere is centred at the origin
