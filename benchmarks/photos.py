@@ -32,6 +32,7 @@ FULL = dict(views=24, size=200, hull=64, iterations=2000, test_every=8, tsdf=160
 TINY = dict(views=8, size=48, hull=24, iterations=30, test_every=4, tsdf=48)
 FIT = dict(random_background=True, mask_loss=0.1, sh_increase_every=500, densify_from=200, densify_every=200,
            lr_sh=5e-3)
+TSDF_MODE = "3dgs"  # the fit trains 3DGS ellipsoids; surfel-mode depth assumes flat disks
 TINY_FIT = dict(random_background=True, mask_loss=0.1, densify_from=10, densify_every=10)
 
 
@@ -91,12 +92,15 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     res = fit_gaussians(g0, cams, photos, None, FitConfig(iterations=cfg["iterations"], test_every=cfg["test_every"],
                                                           seed=0, **fit_kw))
     t_fit = time.perf_counter() - t1
+    from splatbridge.artifacts import write_gaussians_ply
+
+    write_gaussians_ply(res.gaussians, workdir / f"fitted_{seed}_{cfg['iterations']}.ply")
     import trimesh
 
     model = trimesh.load(cap.mesh_path)
     ref = Mesh(model.vertices, model.faces, units="mm")
     t2 = time.perf_counter()
-    surface = tsdf(res.gaussians, cams, resolution=cfg["tsdf"])
+    surface = tsdf(res.gaussians, cams, resolution=cfg["tsdf"], mode=TSDF_MODE)  # ellipsoids: centre depth
     t_tsdf = time.perf_counter() - t2
     m = evaluate_mesh(surface, ref, n_samples=50_000, quality=False).values
     test = res.history["test"][-1]
@@ -104,7 +108,7 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     return {"seed": seed, "views": cfg["views"], "train": len(res.history["train_views"]), "test": len(held),
             "size": cfg["size"], "init": len(g0), "final": len(res.gaussians), "iterations": cfg["iterations"],
             "psnr": test["psnr"], "ssim": test["ssim"], "fit_s": t_fit, "capture_s": t_cap, "tsdf_s": t_tsdf,
-            "chamfer_rel": m["chamfer_l1_rel"], "chamfer_mm": m["chamfer_l1"], "fscore": m.get("fscore_0.01", float("nan")),
+            "chamfer_rel": m["chamfer_l1_rel"], "chamfer_mm": m["chamfer_l1"], "fscore": m.get("fscore_1pct", float("nan")),
             "diag_mm": cap.object_diag, "loader": loader}
 
 
@@ -114,9 +118,10 @@ def _section(rows: list[dict], cmd: str) -> str:
              "(object over black), every 8th view of the loaded order held out (never trained on); visual-hull init "
              "(`gaussians.from_masks`), `fit.gaussians` with random background and mask loss, torch threads 1; "
              "photos → mesh by `extract.tsdf` from the photo cameras, Chamfer-L1 (½(acc+comp), DTU) against the "
-             "part's model. Seed "
-             f"{TUNE_SEED} tuned the settings, seed {REPORT_SEED} is the held-out capture (other textures and camera "
-             "jitter). Targets: held-out PSNR ≥ 28 dB within 10 min, Chamfer ≤ 1 % of the diagonal.", "",
+             f"part's model (TSDF depth mode {TSDF_MODE}). The settings were chosen on the 64² test capture "
+             "(tests/data/captures/bracket64, seed 3) and the sphere + box of the unit tests; seed "
+             f"{REPORT_SEED} is a capture they never saw (other textures and camera jitter); seed {TUNE_SEED} is the "
+             "tuning-size capture when run. Times are wall seconds under the shared machine's load. Targets: held-out PSNR ≥ 28 dB within 10 min, Chamfer ≤ 1 % of the diagonal.", "",
              "| capture seed | role | loader | views (train/test) | size | Gaussians init → final | steps | held-out PSNR dB | "
              "SSIM | fit s | Chamfer-L1 mm | Chamfer / diagonal | F@1% |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -142,10 +147,13 @@ def main() -> int:
     ap.add_argument("--tiny", action="store_true", help="seconds-scale smoke run")
     ap.add_argument("--seeds", default=None, help="comma-separated capture seeds (default: tuning and held-out)")
     ap.add_argument("--workdir", default=None, help="where captures are written (default: a temp dir)")
+    ap.add_argument("--iterations", type=int, default=None, help="fit steps (default: the size's)")
     args = ap.parse_args()
     import tempfile
 
     cfg, fit_kw = (TINY, TINY_FIT) if args.tiny else (FULL, FIT)
+    if args.iterations:
+        cfg = {**cfg, "iterations": args.iterations}
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [TUNE_SEED, REPORT_SEED]
     with tempfile.TemporaryDirectory(prefix="splat_photos_") as tmp:
         work = Path(args.workdir or tmp)
@@ -154,7 +162,7 @@ def main() -> int:
             r = fitting(cfg, fit_kw, s, work)
             print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
             rows.append(r)
-    cmd = "python benchmarks/photos.py" + (" --tiny" if args.tiny else "")
+    cmd = "python benchmarks/photos.py" + (" --tiny" if args.tiny else "") + (f" --seeds {args.seeds}" if args.seeds else "")
     write_section(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), _section(rows, cmd))
     return 0
 
