@@ -14,7 +14,7 @@ LATEST ?= .venv-latest
 TOOLS  ?= .venv-tools
 # pytest workers (2 cores on the reference machine); override: make test JOBS=1
 JOBS   ?= 2
-PYTEST_ARGS := -n $(JOBS) --dist loadfile -p no:dash -q
+PYTEST_ARGS := -n $(JOBS) --dist loadfile -p no:dash -q --durations=25
 # hashes checked, nothing resolved: the lock is the whole environment
 PIP_LOCKED := -m pip install --quiet --require-hashes --no-deps
 PIP_COMPILE := $(abspath $(TOOLS))/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras \
