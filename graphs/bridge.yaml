@@ -18,7 +18,7 @@ nodes:
   geometry:   {op: evaluate.mesh, inputs: {pred: repaired, reference: mesh}}
   rsamples:   {op: reverse.mesh_samples, inputs: {mesh: repaired}, params: {n: "${params.rn}"}}
   primitives: {op: reverse.primitives, inputs: {samples: rsamples}, params: {min_points: 0.002}}
-  brep:       {op: reverse.brep, inputs: {primitives: primitives, samples: rsamples}}
+  brep:       {op: reverse.brep, inputs: {primitives: primitives, samples: rsamples}, params: {cells: false}}  # the cell complex finds no trusted solid on the gearbox yet (issue 17) and costs minutes
   prim_score: {op: evaluate.primitives, inputs: {primitives: primitives, samples: rsamples, reference: mesh}}
   diagnosis:  {op: diagnose.gaussians, inputs: {gaussians: fitted, reference: mesh, cameras: cameras}}
   report:     {op: report.html, inputs: {gt: gt, pred: pred, image_metrics: images, mesh_metrics: geometry,

@@ -14,11 +14,13 @@ from test_graphs import GRAPHS, TINY, _run_fresh
 # Quality bounds at TINY size, loose enough for 4-6 views of 48 px and 10-20 fit iterations, tight enough
 # that a black render, an empty or misplaced mesh or a NaN fails. Measured at TINY (2026-12-17):
 # quickstart PSNR 13.2 dB, Chamfer-L1 p2s 0.8 % of the diagonal, 2000 Gaussians from n=2000.
-PSNR_FLOOR_DB = {"quickstart": 12.0}  # evaluate.images "psnr"; others: DEFAULT_PSNR_FLOOR_DB
+# textured_asset: the crate's texture lost (grey, as before issue 23) scores 8.7 dB; measured at TINY: start
+# (initial Gaussians vs unlit renders) 29.5 dB, fit (held out vs lit renders, 2 training views) 27.5 dB
+PSNR_FLOOR_DB = {"quickstart": 12.0, "textured_asset": 20.0}  # evaluate.images "psnr"; others: DEFAULT_PSNR_FLOOR_DB
 DEFAULT_PSNR_FLOOR_DB = 10.0  # a black image against these targets scores about 9-10 dB
 CHAMFER_REL_CEILING = {"quickstart": 0.02, "bridge": 0.1, "sdf": 0.1}  # sdf: 30 NeuS steps at 32² give 7.3 %  # evaluate.mesh "chamfer_l1_rel_p2s"
 DEFAULT_CHAMFER_REL_CEILING = 0.05  # of the reference bbox diagonal
-FIT_IMPROVES = {"textured_asset": ("start_score", "score")}  # PSNR after fitting > before
+FIT_IMPROVES: dict = {}  # graph -> (before, after) evaluate.images outputs on the same target: PSNR must rise
 COUNTS = {"quickstart": {"splats": 2000}}  # Gaussians in a PLY output: one per sample
 
 

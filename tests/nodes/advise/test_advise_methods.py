@@ -14,14 +14,14 @@ KNOWN_OPS = {  # a fixed list for the negative test below; the positive test use
     *(f"gaussians.{n}" for n in ("from_samples", "from_mesh_faces", "from_vertices", "save_ply", "load_ply",
                                  "bind_to_mesh", "follow_mesh")),
     "cameras.orbit", "cameras.load", "cameras.save", "render.gaussians", "render.mesh", "render.save_images",
-    "fit.gaussians", "fit.sdf", *(f"extract.{n}" for n in ("tsdf", "poisson", "surfels", "opacity_levelset", "ball_pivoting")),
+    "fit.gaussians", "fit.sdf", *(f"extract.{n}" for n in ("tsdf", "poisson", "surfels", "opacity_levelset", "ball_pivoting", "marching_cubes")),
     *(f"reverse.{n}" for n in ("primitives", "prefilter", "nurbs", "brep")),
     *(f"evaluate.{n}" for n in ("images", "mesh", "primitives")),
     *(f"repair.{n}" for n in ("close_holes", "remove_non_manifold", "remove_small_components", "watertight")),
     "reverse.mesh_samples",
 }
 KNOWN_GRAPHS = {"bridge", "mesh_to_gaussians", "cad_to_gaussians_parts", "gaussians_to_mesh", "cad_reverse",
-                "robot_arm_deform"}
+                "robot_arm_deform", "sdf"}
 
 SEED_LIST = ("3DGS, 2DGS, 2D-SuGaR, SuGaR, MaGS, UniMGS, Vol3DGS, MeshGS, NeuS2, Marching Gaussians, TSDF-3DGS, "
              "Poisson-3DGS, BrepGaussian, CSGNet, BrepNet, DeepCAD, RANSAC, Marching Cubes, Poisson, Ball-Pivoting, "
