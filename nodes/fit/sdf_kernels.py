@@ -27,6 +27,25 @@ def _cell(x: float, res: int):
     return b, p - float(b)
 
 
+@wp.func
+def _corner(k: int, bx: int, by: int, bz: int, fx: float, fy: float, fz: float, r: int, size: int, offset: int,
+            dense: int):
+    """Corner ``k`` (bits x, y, z) of the cell at (bx, by, bz): its table row, its trilinear weight and that
+    weight's gradient in x (the level's resolution ``r`` times d weight / d frac). Shared by the forward and
+    the backward so that both use the very same weights."""
+    ox = k & 1
+    oy = (k >> 1) & 1
+    oz = (k >> 2) & 1
+    wx = wp.where(ox == 1, fx, 1.0 - fx)
+    wy = wp.where(oy == 1, fy, 1.0 - fy)
+    wz = wp.where(oz == 1, fz, 1.0 - fz)
+    sx = wp.where(ox == 1, 1.0, -1.0)
+    sy = wp.where(oy == 1, 1.0, -1.0)
+    sz = wp.where(oz == 1, 1.0, -1.0)
+    dw = wp.vec3(sx * wy * wz * float(r), wx * sy * wz * float(r), wx * wy * sz * float(r))
+    return _row(bx + ox, by + oy, bz + oz, r, size, offset, dense), wx * wy * wz, dw
+
+
 @wp.kernel
 def encode(x: wp.array2d(dtype=float), table: wp.array(dtype=wp.vec2), res: wp.array(dtype=int),
            size: wp.array(dtype=int), offset: wp.array(dtype=int), dense: wp.array(dtype=int), start: int,
@@ -42,21 +61,13 @@ def encode(x: wp.array2d(dtype=float), table: wp.array(dtype=wp.vec2), res: wp.a
     gy = wp.vec2()
     gz = wp.vec2()
     for k in range(8):
-        ox = k & 1
-        oy = (k >> 1) & 1
-        oz = (k >> 2) & 1
-        wx = wp.where(ox == 1, fx, 1.0 - fx)
-        wy = wp.where(oy == 1, fy, 1.0 - fy)
-        wz = wp.where(oz == 1, fz, 1.0 - fz)
-        sx = wp.where(ox == 1, 1.0, -1.0)
-        sy = wp.where(oy == 1, 1.0, -1.0)
-        sz = wp.where(oz == 1, 1.0, -1.0)
-        f = table[_row(bx + ox, by + oy, bz + oz, r, size[l], offset[l], dense[l])]
-        acc += (wx * wy * wz) * f
+        row, w, dw = _corner(k, bx, by, bz, fx, fy, fz, r, size[l], offset[l], dense[l])
+        f = table[row]
+        acc += w * f
         if with_grad != 0:
-            gx += (sx * wy * wz * float(r)) * f
-            gy += (wx * sy * wz * float(r)) * f
-            gz += (wx * wy * sz * float(r)) * f
+            gx += dw[0] * f
+            gy += dw[1] * f
+            gz += dw[2] * f
     enc[p, l] = acc
     if with_grad != 0:
         denc[p, l, 0] = gx
@@ -86,16 +97,8 @@ def encode_backward(x: wp.array2d(dtype=float), res: wp.array(dtype=int), size: 
             vy = v_denc[p, l, 1]
             vz = v_denc[p, l, 2]
         for k in range(8):
-            ox = k & 1
-            oy = (k >> 1) & 1
-            oz = (k >> 2) & 1
-            wx = wp.where(ox == 1, fx, 1.0 - fx)
-            wy = wp.where(oy == 1, fy, 1.0 - fy)
-            wz = wp.where(oz == 1, fz, 1.0 - fz)
-            sx = wp.where(ox == 1, 1.0, -1.0)
-            sy = wp.where(oy == 1, 1.0, -1.0)
-            sz = wp.where(oz == 1, 1.0, -1.0)
-            c = (wx * wy * wz) * ve
+            row, w, dw = _corner(k, bx, by, bz, fx, fy, fz, r, size[l], offset[l], dense[l])
+            c = w * ve
             if with_grad != 0:
-                c += (sx * wy * wz * float(r)) * vx + (wx * sy * wz * float(r)) * vy + (wx * wy * sz * float(r)) * vz
-            wp.atomic_add(adj_table, _row(bx + ox, by + oy, bz + oz, r, size[l], offset[l], dense[l]), c)
+                c += dw[0] * vx + dw[1] * vy + dw[2] * vz
+            wp.atomic_add(adj_table, row, c)
