@@ -2,15 +2,14 @@
 COLMAP text/binary round trips against the true cameras, masks and pixels; downscaling; undistortion through
 pycolmap against the pinhole render; bad files named in the error."""
 
-import importlib.util
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
+from support import captures
 
 from splatbridge import InputError
 from splatbridge.artifacts.colmap import read_model
@@ -19,20 +18,9 @@ from splatbridge.nodes.images.load import load
 SIZE = dict(n_views=20, width=256, height=192)  # as tests/nodes/test_sfm.py: one render per session
 
 
-def captures():
-    """tests/support/captures.py, loaded once by path (several conftest.py exist; no sys.path edits)."""
-    name = "splatbridge_test_captures"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / "support" / "captures.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
-
 @pytest.fixture(scope="session")
 def cap(tmp_path_factory):
-    return captures().session_capture(tmp_path_factory, **SIZE)
+    return captures.session_capture(tmp_path_factory, **SIZE)
 
 
 def _index(names):
@@ -219,3 +207,30 @@ def test_cameras_load_reads_binary_and_names_damage(cap, tmp_path):
     (root / "sparse" / "0" / "images.bin").write_bytes(data[: len(data) // 2])
     with pytest.raises(InputError, match=r"images.bin: .*(truncated|damaged)"):
         cameras_load(path=str(root))
+
+
+def test_crop_to_hull_drops_surface_outside_the_masks(cap):
+    """images.crop_to_hull on the capture's own masks: the true part (model.ply) survives whole, a floater box
+    beside it (outside every mask that sees it) goes, and so does a box that is outside the hull in only some
+    views; the result is its largest component. Independent truth: the VTK masks of the part."""
+    import trimesh
+
+    from splatbridge.artifacts import Mesh
+    from splatbridge.nodes.images.hull import crop_to_hull, outside_hull
+
+    photos = load(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
+    part = trimesh.load(cap.root / "model.ply")
+    assert not outside_hull(np.asarray(part.vertices), photos, dilate_px=2.0).any()  # every vertex in every mask
+    floater = trimesh.creation.box((10, 10, 10))
+    floater.apply_translation((0, 0, 70))  # above the 40 mm part: outside the part's silhouettes
+    skirt = trimesh.creation.box((4, 4, 4))
+    skirt.apply_translation((40, 0, 2))  # on the mat beside the part
+    both = trimesh.util.concatenate([part, floater, skirt])
+    mesh = Mesh(both.vertices, both.faces, units="mm")
+    out = crop_to_hull(mesh, photos)
+    assert len(out.faces) == len(part.faces)
+    np.testing.assert_allclose(np.sort(out.vertices, axis=0), np.sort(part.vertices, axis=0))
+    kept = crop_to_hull(mesh, photos, keep_components=0, min_views=len(photos) + 1)  # nothing is outside that often
+    assert len(kept.faces) == len(both.faces)
+    with pytest.raises(InputError, match="outside the masks' visual hull"):
+        crop_to_hull(Mesh(floater.vertices, floater.faces, units="mm"), photos)

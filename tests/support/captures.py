@@ -12,8 +12,10 @@ written in the two layouts users bring:
 
 plus ``model.ply`` (the ground-truth part, watertight, mm) and ``truth.npz`` (w2c, K, object depth and
 mask per view, train/test indices). Nothing here imports splatbridge, so captures are data splatbridge did
-not make (issue 20). Use from tests (load the module by path; see tests/nodes/test_images.py) and from
-benchmarks (``sys.path`` + ``import captures``).
+not make (issue 20). Use from tests (``from support import captures``: tests/ is on ``sys.path`` through its
+conftest.py, and tests/support is a package) and from benchmarks (``sys.path`` + ``import captures``).
+``camera_errors`` scores estimated cameras against a capture's after a Sim(3) alignment (``umeyama``), the
+one place tests/nodes/test_sfm.py and benchmarks/photos_sfm.py take it from.
 
 Conventions: w2c is world->camera with OpenCV axes; pixel centres at +0.5, so the principal point of a
 W x H view is (W/2, H/2); VTK's ``view_angle`` is the vertical field of view, square pixels (fx = fy).
@@ -320,6 +322,61 @@ def make_capture(root, *, n_views: int = 24, width: int = 320, height: int = 240
     write_colmap(root / "colmap", cap, rgb, np.asarray(pts), rng.integers(0, 256, (len(pts), 3)))
     np.savez_compressed(root / "truth.npz", w2c=w2c, K=cap.K, mask=mask, depth=depth, train=train, test=test)
     return cap
+
+
+# --------------------------------------------------------------------------------------------------
+# scoring estimated cameras
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """s, R, t minimising |s R src + t - dst|² over (N, 3) point sets (Umeyama 1991, with the reflection fix)."""
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    a, b = src - mu_s, dst - mu_d
+    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ D @ Vt
+    s = float(np.trace(np.diag(S) @ D) / (a ** 2).sum(1).mean())
+    return s, R, mu_d - s * R @ mu_s
+
+
+@dataclass
+class CameraErrors:
+    """Estimated cameras against a capture's true ones after the Sim(3) that maps the estimated camera
+    centres onto the true ones (x_true ≈ s R x_est + t).
+
+    idx : index into ``cap.names`` of each estimated camera; rot_deg : (C,) rotation error, degrees;
+    pos : (C,) camera-centre error after the alignment, mm; pos_rel : pos / ``cap.scene_size``
+    """
+
+    idx: list[int]
+    s: float
+    R: np.ndarray
+    t: np.ndarray
+    rot_deg: np.ndarray
+    pos: np.ndarray
+    pos_rel: np.ndarray
+
+    def to_true(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) points of the estimated frame mapped into the capture's frame."""
+        return (self.s * (self.R @ np.asarray(points, np.float64).T)).T + self.t
+
+
+def view_index(cap: "Capture", names) -> list[int]:
+    """Index into ``cap.names`` of image names as loaders write them (``r_003.png``, ``train/r_003``)."""
+    stems = [Path(n).stem for n in cap.names]
+    return [stems.index(Path(n).stem) for n in names]
+
+
+def camera_errors(cap: "Capture", c2w: np.ndarray, names) -> CameraErrors:
+    """Score (C, 4, 4) estimated camera-to-world matrices (OpenCV axes) named ``names`` against ``cap``."""
+    idx = view_index(cap, names)
+    est, true = np.asarray(c2w, np.float64), np.linalg.inv(cap.w2c[idx])
+    s, R, t = umeyama(est[:, :3, 3], true[:, :3, 3])
+    pos = np.linalg.norm((s * (R @ est[:, :3, 3].T)).T + t - true[:, :3, 3], axis=1)
+    cos = [(np.trace(true[i, :3, :3].T @ R @ est[i, :3, :3]) - 1) / 2 for i in range(len(idx))]
+    rot = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return CameraErrors(idx, s, R, t, rot, pos, pos / cap.scene_size)
 
 
 if __name__ == "__main__":  # python tests/support/captures.py OUT [n_views] : writes a capture to look at

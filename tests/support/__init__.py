@@ -1,0 +1,1 @@
+"""Test-support modules (tests/ is on sys.path through tests/conftest.py): ``from support import captures``."""
