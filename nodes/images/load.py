@@ -216,6 +216,35 @@ def _undistort(rgbs, cam: ColmapCamera, files: list[Path]):
     return out, k
 
 
+SPLIT_LISTS = ("{}_list.txt", "{}.txt")  # COLMAP layout: image names, one a line, beside images/
+
+
+def _split_lists(root: Path) -> dict[str, Path] | None:
+    """{'train': file, 'test': file} when the capture root holds a pair of split lists, else None."""
+    for pattern in SPLIT_LISTS:
+        found = {s: root / pattern.format(s) for s in ("train", "test") if (root / pattern.format(s)).is_file()}
+        if found:
+            return found
+    return None
+
+
+def _pick_listed(images, lists: dict[str, Path], split: str, sparse: Path) -> list[int]:
+    if split not in lists:
+        raise InputError(f"{sparse}: split {split!r} asked for, but the capture's split lists are only "
+                         f"{sorted(str(p) for p in lists.values())}")
+    f = lists[split]
+    names = [ln.strip() for ln in f.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    by_name = {im.name: i for i, im in enumerate(images)}
+    by_stem = {Path(im.name).stem: i for i, im in enumerate(images)}
+    idx, unknown = [], []
+    for n in names:
+        i = by_name.get(n, by_name.get(Path(n).name, by_stem.get(Path(n).stem)))
+        (unknown if i is None else idx).append(n if i is None else i)
+    if unknown:
+        raise InputError(f"{f}: {len(unknown)} listed images are not in the model: {unknown[:5]}")
+    return sorted(set(idx))
+
+
 def _load_colmap(path: Path, split: str, test_every: int, factor: int, background) -> RenderSet:
     sparse = find_model(path)
     model = read_model(sparse)
@@ -225,7 +254,9 @@ def _load_colmap(path: Path, split: str, test_every: int, factor: int, backgroun
     if img_dir is None:
         raise InputError(f"{sparse}: no images/ folder beside the model (looked in {root / 'images'})")
     images = sorted(model.images, key=lambda im: im.name)
-    idx = _pick(len(images), split, test_every)
+    lists = _split_lists(root)
+    idx = _pick(len(images), split, test_every) if lists is None or split == "all" else \
+        _pick_listed(images, lists, split, sparse)
     images = [images[i] for i in idx]
     cams_used = {im.camera_id for im in images}
     missing_cam = sorted(c for c in cams_used if c not in model.cameras)
@@ -269,14 +300,15 @@ def _load_colmap(path: Path, split: str, test_every: int, factor: int, backgroun
     return _render_set([t[1] for t in rgbs], [t[2] for t in rgbs], cams, background)
 
 
-@node("images.load", version="1")
+@node("images.load", version="2")
 def load(
     *,
     path: Annotated[InputPath, Field(min_length=1, description="capture folder (NeRF-synthetic transforms*.json, or "
                                      "COLMAP sparse/0 + images/), a transforms*.json file or a COLMAP model folder")],
     format: Literal["auto", "nerf", "colmap"] = "auto",
     split: Annotated[Literal["all", "train", "test"], Field(description="which views: a dataset's own "
-                     "transforms_{train,test}.json, else every test_every-th view (sorted by name) is test")] = "all",
+                     "transforms_{train,test}.json or COLMAP {train,test}_list.txt / {train,test}.txt (image names, one a "
+                     "line, beside images/), else every test_every-th view (sorted by name) is test")] = "all",
     test_every: Annotated[int, Field(ge=0, description="without split files, view i is test when i % test_every "
                                      "== 0 (0: no test views)")] = 8,
     downscale: Annotated[Literal[1, 2, 4, 8], Field(description="image size divisor: images_2/4/8 when present, "

@@ -234,3 +234,21 @@ def test_crop_to_hull_drops_surface_outside_the_masks(cap):
     assert len(kept.faces) == len(both.faces)
     with pytest.raises(InputError, match="outside the masks' visual hull"):
         crop_to_hull(Mesh(floater.vertices, floater.faces, units="mm"), photos)
+
+
+def test_colmap_split_lists(cap, tmp_path):
+    """COLMAP layout with the dataset's own split lists ({train,test}_list.txt beside images/): split picks the
+    listed views (by name, with or without extension), a missing list or an unknown name is an error."""
+    root = tmp_path / "c"
+    shutil.copytree(cap.root / "colmap", root)
+    test_names = [cap.names[i] for i in (1, 5, 6)]
+    (root / "test_list.txt").write_text("\n".join([test_names[0], Path(test_names[1]).stem, test_names[2]]) + "\n")
+    rs = load(path=str(root), split="test")
+    assert rs.cameras.names == test_names
+    np.testing.assert_allclose(rs.cameras.w2c, cap.w2c[[1, 5, 6]], atol=1e-9)
+    assert len(load(path=str(root), split="all")) == len(cap.names)
+    with pytest.raises(InputError, match="split 'train' asked for"):
+        load(path=str(root), split="train")
+    (root / "train_list.txt").write_text("r_999.png\n")
+    with pytest.raises(InputError, match=r"train_list.txt: 1 listed images are not in the model.*r_999"):
+        load(path=str(root), split="train")
