@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from .cache import Cache, CodeIdentity, key_of
 from .graph import Graph
-from .runner import code_identity_of, import_closure, node_material
+from .runner import key_identity, node_material
 
 
 def explain(graph: Graph, cache: Cache) -> list[dict]:
@@ -24,7 +24,7 @@ def explain(graph: Graph, cache: Cache) -> list[dict]:
         for i in b.spec.inputs:
             ins.setdefault(i.name, None)
         if b.spec.op not in idents:
-            idents[b.spec.op] = identity(b.spec)
+            idents[b.spec.op] = key_identity(b.spec)
         material, modules = node_material(b, ins, *idents[b.spec.op])
         reasons: list[str] = []
         if unknown:
@@ -45,19 +45,6 @@ def explain(graph: Graph, cache: Cache) -> list[dict]:
         rows.append({"node": name, "op": b.spec.op, "status": status, "reasons": reasons,
                      "key": None if unknown else key_of(material)})
     return rows
-
-
-def identity(spec) -> tuple[CodeIdentity, dict | None]:
-    """(code identity, stored ``__key_settings__``) of an op: from the op manifest when its files are
-    unchanged (no method imported), else computed from the imported module exactly as a run does."""
-    stored = spec.stored_identity() if callable(getattr(type(spec), "stored_identity", None)) else None
-    if stored is not None:
-        return stored
-    if callable(getattr(type(spec), "real", None)):
-        spec.real()  # module settings are read from the imported modules, as in a run
-    ident = code_identity_of(spec)
-    import_closure(spec, ident)
-    return ident, None
 
 
 def _diff(prev: dict, material: dict, modules: dict[str, str]) -> list[str]:

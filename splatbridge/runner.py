@@ -201,6 +201,28 @@ def module_settings(ident: CodeIdentity, stored: dict[str, dict] | None = None) 
     return out
 
 
+def load_module(spec) -> None:
+    """Import a manifest spec's module now (no-op for a spec that is already the imported one)."""
+    if callable(getattr(type(spec), "real", None)):
+        try:
+            spec.real()
+        except Exception as exc:
+            raise NodeError(f"cannot import module '{spec.module}': {type(exc).__name__}: {exc}") from exc
+
+
+def key_identity(spec) -> tuple[CodeIdentity, dict | None]:
+    """(code identity, stored ``__key_settings__``) of an op: from the op manifest when every file it
+    read is unchanged (nothing imported), else (stored None) computed after importing the module and
+    its code closure, exactly as a node that computes needs. Runs and ``explain`` both key with this."""
+    stored = spec.stored_identity() if callable(getattr(type(spec), "stored_identity", None)) else None
+    if stored is not None:
+        return stored
+    load_module(spec)
+    ident = code_identity_of(spec)
+    import_closure(spec, ident)
+    return ident, None
+
+
 def import_closure(spec, ident: CodeIdentity) -> None:
     """Import the op's module and every module of its code closure now, on the calling (main) thread: a
     run imports only what its nodes need, and native libraries (Warp, pymeshlab, loaded by the groups'
@@ -312,6 +334,8 @@ class _Run:
         self.lock = threading.Lock()
         self.materials: dict[str, dict] = {}
         self.idents: dict[str, CodeIdentity] = {}
+        self.stored_settings: dict[str, dict] = {}  # __key_settings__ from the manifest, for unimported modules
+        self.imported: set[str] = set()  # nodes whose code closure this process has imported
         self.failure: BaseException | None = None
         self.blocked: dict[str, str] = {}  # node -> the failed node upstream of it
         self.res = _Resources(resources)
@@ -319,19 +343,18 @@ class _Run:
 
     # -- before anything runs (calling thread)
     def prepare(self) -> None:
-        """Import each op and its code closure, and compute its code identity, before anything runs;
-        every problem at once unless keep_going (then those nodes fail and the rest run)."""
+        """Key every op before anything runs: from the op manifest's stored code identity when its files
+        are unchanged (nothing imported, so a cached run costs no imports), else by importing the module
+        and its code closure; every problem at once unless keep_going (then those nodes fail, the rest run)."""
         errors: dict[str, SplatbridgeError] = {}
         for name in self.graph.order:
             spec = self.graph.nodes[name].spec
             try:
-                if callable(getattr(type(spec), "real", None)):  # a manifest spec: import its module now
-                    try:
-                        spec.real()
-                    except Exception as exc:
-                        raise NodeError(f"cannot import module '{spec.module}': {type(exc).__name__}: {exc}") from exc
-                self.idents[name] = code_identity_of(spec)
-                import_closure(spec, self.idents[name])
+                self.idents[name], stored = key_identity(spec)
+                if stored is None:
+                    self.imported.add(name)
+                else:
+                    self.stored_settings[name] = stored
             except SplatbridgeError as exc:
                 errors[name] = NodeError(f"node '{name}' ({spec.op}): {exc}", node=name, op=spec.op)
         if errors and not self.keep_going:
@@ -341,6 +364,16 @@ class _Run:
         for name, exc in errors.items():
             self.pending.remove(name)
             self.fail(name, exc)
+
+    def ensure_imported(self, name: str) -> None:
+        """Before a node computes: its module and code closure imported on the calling (main) thread, so
+        native libraries are never first loaded in a worker. Only misses pay this."""
+        if name in self.imported:
+            return
+        spec = self.graph.nodes[name].spec
+        load_module(spec)
+        import_closure(spec, self.idents[name])
+        self.imported.add(name)
 
     def failed_record(self, name: str, status: str, error: str | None, key: str = "") -> NodeRecord:
         b = self.graph.nodes[name]
@@ -357,7 +390,7 @@ class _Run:
         digests = {inp: self.manifests[src].digest for inp, src in b.inputs.items()}
         for i in b.spec.inputs:
             digests.setdefault(i.name, None)
-        material, modules = node_material(b, digests, self.idents[name])
+        material, modules = node_material(b, digests, self.idents[name], self.stored_settings.get(name))
         key = key_of(material)
         self.materials[name] = {"material": material, "modules": modules}
         return key, material
@@ -453,6 +486,8 @@ class _Run:
                 continue
             try:
                 key, material = self.material_of(n)
+                if n in self.forced or self.graph.nodes[n].spec.always_run or self.cache.lookup(key) is None:
+                    self.ensure_imported(n)
             except SplatbridgeError as exc:
                 self.pending.remove(n)
                 op = self.graph.nodes[n].spec.op

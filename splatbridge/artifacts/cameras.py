@@ -1,6 +1,6 @@
 """The Cameras artifact (pinhole, w2c OpenCV) and its file formats: NeRF-synthetic / nerfstudio
-``transforms.json`` and COLMAP text and binary models (the binary parser, which keeps distortion, is
-``colmap.py``). Frame and axis conventions are in ``frames``.
+``transforms.json`` and COLMAP text and binary models (parsed once, distortion kept, by ``colmap.py``; the
+pinhole Cameras are built from that model here). Frame and axis conventions are in ``frames``.
 
 Conventions (docs/conventions.md): ``Cameras.w2c`` is world->camera with OpenCV axes (x right, y down,
 z forward); ``transforms.json`` stores per frame ``transform_matrix`` = camera->world with OpenGL axes
@@ -29,13 +29,10 @@ import numpy as np
 from .. import atomic
 from ..errors import InputError
 from .artifact import Artifact, _check_finite, read_json
-from .frames import FRAMES, GL_FROM_CV, quat_wxyz_to_rotmat, rigid_inverse, rotmat_to_quat_wxyz
+from .frames import FRAMES, GL_FROM_CV, rigid_inverse, rotmat_to_quat_wxyz
 
 RIGID_TOL = 1e-5   # max |RᵀR - I| and |last row - [0 0 0 1]| accepted in a file (6-digit writers stay inside)
-QUAT_TOL = 1e-4    # max | |q| - 1 | accepted in COLMAP images.txt before normalising (text written at %.6g)
 MAX_PROBLEMS = 12  # problems listed in one error message
-# COLMAP camera models whose extra parameters are distortion: accepted only when all of them are 0
-_COLMAP_MODELS = {"SIMPLE_PINHOLE": 3, "PINHOLE": 4, "SIMPLE_RADIAL": 4, "RADIAL": 5, "OPENCV": 8, "FULL_OPENCV": 12}
 _DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "p1", "p2")
 
 
@@ -380,170 +377,40 @@ def write_colmap_text(cams: Cameras, folder, *, points: np.ndarray | None = None
     return ["cameras.txt", "images.txt", "points3D.txt"]
 
 
-def _data_lines(path: Path) -> list[tuple[int, str]]:
-    """(line number, text) of every line; the caller skips comments (images.txt needs blank lines)."""
-    if not path.is_file():
-        raise InputError(f"{path}: file not found (a COLMAP text model needs cameras.txt and images.txt)")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file (binary COLMAP models: convert with "
-                         f"'colmap model_converter --output_type TXT')") from None
-    return [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines())]
-
-
-def _floats(tokens: list[str], where: str, problems: list[str]) -> list[float] | None:
-    try:
-        vals = [float(t) for t in tokens]
-    except ValueError:
-        problems.append(f"{where}: expected numbers, got {' '.join(tokens)[:60]!r}")
-        return None
-    if not all(math.isfinite(v) for v in vals):
-        problems.append(f"{where}: NaN or inf in {' '.join(tokens)[:60]!r}")
-        return None
-    return vals
-
-
-def _read_colmap_cameras(cpath: Path, problems: list[str]) -> dict[int, tuple[int, int, list[float]]]:
-    """CAMERA_ID -> (width, height, [fx, fy, cx, cy]) from a COLMAP cameras.txt; problems appended."""
-    cams: dict[int, tuple[int, int, list[float]]] = {}
-    for ln, text in _data_lines(cpath):
-        if not text or text.startswith("#"):
-            continue
-        tok = text.split()
-        where = f"line {ln}"
-        if len(tok) < 4:
-            problems.append(f"{where}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...', got {text[:60]!r}")
-            continue
-        model = tok[1]
-        if model not in _COLMAP_MODELS:
-            problems.append(f"{where}: camera MODEL {model!r} is not supported; expected PINHOLE or SIMPLE_PINHOLE "
-                            f"(undistort with 'colmap image_undistorter')")
-            continue
-        if len(tok) != 4 + _COLMAP_MODELS[model]:
-            problems.append(f"{where}: model {model} needs {_COLMAP_MODELS[model]} PARAMS, got {len(tok) - 4}")
-            continue
-        try:
-            cid, w, h = int(tok[0]), int(tok[2]), int(tok[3])
-        except ValueError:
-            problems.append(f"{where}: CAMERA_ID, WIDTH and HEIGHT must be integers, "
-                            f"got {tok[0]!r} {tok[2]!r} {tok[3]!r}")
-            continue
-        p = _floats(tok[4:], f"{where} PARAMS", problems)
-        if p is None:
-            continue
-        if w <= 0 or h <= 0:
-            problems.append(f"{where}: WIDTH and HEIGHT must be > 0, got {w}x{h}")
-            continue
-        if model == "SIMPLE_PINHOLE" or model in ("SIMPLE_RADIAL", "RADIAL"):
-            f, cx, cy, dist = p[0], p[1], p[2], p[3:]
-            fx = fy = f
-        else:
-            fx, fy, cx, cy, dist = p[0], p[1], p[2], p[3], p[4:]
-        if any(d != 0 for d in dist):
-            problems.append(f"{where}: camera {cid} ({model}) has nonzero distortion {dist}; only undistorted "
-                            f"pinhole cameras are supported (run 'colmap image_undistorter')")
-            continue
-        if fx <= 0 or fy <= 0:
-            problems.append(f"{where}: focal lengths must be > 0, got fx={fx}, fy={fy}")
-            continue
-        if cid in cams:
-            problems.append(f"{where}: CAMERA_ID {cid} defined twice")
-        cams[cid] = (w, h, [fx, fy, cx, cy])
-    return cams
-
-
-def _read_colmap_images(ipath: Path, cams: dict, cameras_file: str, problems: list[str]):
-    """(w2cs, [fx, fy, cx, cy] per image, names, sizes) from a COLMAP images.txt; problems appended."""
-    cpath = Path(cameras_file)
-    w2cs, intr, names, sizes = [], [], [], set()
-    lines = _data_lines(ipath)
-    i = 0
-    while i < len(lines):
-        ln, text = lines[i]
-        i += 1
-        if not text or text.startswith("#"):
-            continue
-        i += 1  # the POINTS2D line that follows every image line (may be empty)
-        tok = text.split()
-        where = f"line {ln}"
-        if len(tok) < 10:
-            problems.append(f"{where}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {text[:60]!r}")
-            continue
-        v = _floats(tok[1:8], f"{where} QW..TZ", problems)
-        try:
-            cid = int(tok[8])
-        except ValueError:
-            problems.append(f"{where}: CAMERA_ID must be an integer, got {tok[8]!r}")
-            continue
-        if v is None:
-            continue
-        q = np.array(v[:4])
-        nq = float(np.linalg.norm(q))
-        if abs(nq - 1.0) > QUAT_TOL:
-            problems.append(f"{where}: quaternion QW QX QY QZ must be unit length, |q| = {nq:.6g}")
-            continue
-        if cid not in cams:
-            problems.append(f"{where}: CAMERA_ID {cid} is not in {cpath.name}")
-            continue
-        m = np.eye(4)
-        m[:3, :3] = quat_wxyz_to_rotmat(q / nq, normalize=False)
-        m[:3, 3] = v[4:7]
-        w2cs.append(m)
-        w, h, k = cams[cid]
-        sizes.add((w, h))
-        intr.append(k)
-        names.append(" ".join(tok[9:]))
-    return w2cs, intr, names, sizes
-
-
 def read_colmap_text(folder, *, frame: str = "z_up") -> Cameras:
     """Read COLMAP ``cameras.txt`` + ``images.txt`` from ``folder`` into Cameras (images in file order).
 
-    Accepts PINHOLE and SIMPLE_PINHOLE, and SIMPLE_RADIAL / RADIAL / OPENCV / FULL_OPENCV only when all
-    distortion parameters are 0. Quaternions must be unit within QUAT_TOL (then normalised).
-    frame: the world's up axis (COLMAP does not record it).
+    Pinhole models, or distorted ones (SIMPLE_RADIAL, RADIAL, OPENCV, FULL_OPENCV) only when all their
+    distortion parameters are 0 (``images.load`` undistorts the others). frame: the world's up axis
+    (COLMAP does not record it). The parser is ``splatbridge.artifacts.colmap``.
     """
-    folder = Path(folder)
-    if frame not in FRAMES:
-        raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
-    cpath, ipath = folder / "cameras.txt", folder / "images.txt"
-    problems: list[str] = []
-    cams = _read_colmap_cameras(cpath, problems)
-    if not cams and not problems:
-        problems.append("no cameras defined")
-    _raise(cpath, problems)
-
-    w2cs, intr, names, sizes = _read_colmap_images(ipath, cams, cpath.name, problems)
-    if not w2cs and not problems:
-        problems.append("no images defined")
-    if len(sizes) > 1:
-        problems.append(f"all images must share one camera size, got {sorted(sizes)}")
-    _raise(ipath, problems)
-    k = np.array(intr)
-    w, h = sizes.pop()
-    return Cameras(np.stack(w2cs), k[:, 0], k[:, 1], k[:, 2], k[:, 3], w, h, names, frame)
+    return _pinhole_cameras(folder, frame, binary=False)
 
 
 def read_colmap_binary(folder, *, frame: str = "z_up") -> Cameras:
-    """Read a COLMAP binary model (``cameras.bin`` + ``images.bin`` in ``folder``) into Cameras, images in
-    file order. Like ``read_colmap_text``: pinhole models, or distorted ones only when their distortion is
-    0 (``images.load`` undistorts the others). The parser is ``splatbridge.artifacts.colmap``."""
-    from .colmap import _read_cameras_bin, _read_images_bin
+    """Read a COLMAP binary model (``cameras.bin`` + ``images.bin`` in ``folder``), like ``read_colmap_text``."""
+    return _pinhole_cameras(folder, frame, binary=True)
+
+
+def _pinhole_cameras(folder, frame: str, *, binary: bool) -> Cameras:
+    from .colmap import _raise, read_model
 
     folder = Path(folder)
     if frame not in FRAMES:
         raise InputError(f"{folder}: frame must be one of {FRAMES}, got {frame!r}")
-    cams = _read_cameras_bin(folder / "cameras.bin")
-    images = _read_images_bin(folder / "images.bin")
-    problems = [f"camera {cid} ({c.model}) has nonzero distortion {c.distortion}; only undistorted pinhole "
-                f"cameras are supported here (images.load undistorts)" for cid, c in cams.items() if c.distorted]
-    problems += [f"image {im.name!r}: CAMERA_ID {im.camera_id} is not in cameras.bin"
-                 for im in images if im.camera_id not in cams]
-    sizes = sorted({(cams[im.camera_id].width, cams[im.camera_id].height) for im in images if im.camera_id in cams})
+    ext = "bin" if binary else "txt"
+    if not (folder / f"cameras.{ext}").is_file():
+        raise InputError(f"{folder / f'cameras.{ext}'}: file not found (a COLMAP model needs cameras.{ext} and "
+                         f"images.{ext})")
+    model = read_model(folder, prefer="binary" if binary else "text")
+    cams, images = model.cameras, model.images
+    _raise(folder / f"cameras.{ext}", [
+        f"camera {cid} ({c.model}) has nonzero distortion {c.distortion}; only undistorted pinhole cameras are "
+        f"supported here (images.load undistorts; or run 'colmap image_undistorter')"
+        for cid, c in cams.items() if c.distorted])
+    sizes = sorted({(cams[im.camera_id].width, cams[im.camera_id].height) for im in images})
     if len(sizes) > 1:
-        problems.append(f"all images must share one camera size, got {sizes}")
-    _raise(folder / "images.bin", problems)
+        _raise(folder / f"images.{ext}", [f"all images must share one camera size, got {sizes}"])
     k = np.array([cams[im.camera_id].intrinsics for im in images])
     (w, h), = sizes
     return Cameras(np.stack([im.w2c for im in images]), k[:, 0], k[:, 1], k[:, 2], k[:, 3], w, h,

@@ -82,9 +82,14 @@ def read_model(folder, *, prefer: str = "binary") -> ColmapModel:
     else text); raises one InputError naming the file and every bad record."""
     folder = find_model(Path(folder))
     has_bin, has_txt = (folder / "cameras.bin").is_file(), (folder / "cameras.txt").is_file()
-    if has_bin and (prefer == "binary" or not has_txt):
-        return ColmapModel(folder, _read_cameras_bin(folder / "cameras.bin"), _read_images_bin(folder / "images.bin"), True)
-    return ColmapModel(folder, _read_cameras_txt(folder / "cameras.txt"), _read_images_txt(folder / "images.txt"), False)
+    binary = has_bin and (prefer == "binary" or not has_txt)
+    ext = "bin" if binary else "txt"
+    read_cams, read_images = (_read_cameras_bin, _read_images_bin) if binary else (_read_cameras_txt, _read_images_txt)
+    cams = read_cams(folder / f"cameras.{ext}")
+    images = read_images(folder / f"images.{ext}")
+    _raise(folder / f"images.{ext}", [f"image {im.name!r}: CAMERA_ID {im.camera_id} is not in cameras.{ext}"
+                                      for im in images if im.camera_id not in cams])
+    return ColmapModel(folder, cams, images, binary)
 
 
 def _raise(path: Path, problems: list[str]) -> None:
@@ -118,30 +123,57 @@ def _pose(q, t, where: str, problems: list[str]) -> np.ndarray | None:
     return m
 
 
-def _read_cameras_txt(path: Path) -> dict[int, ColmapCamera]:
+def _data_lines(path: Path) -> list[tuple[int, str]]:
+    """(line number, stripped text) of every line; callers skip comments (images.txt needs blank lines)."""
     if not path.is_file():
         raise InputError(f"{path}: file not found (a COLMAP text model needs cameras.txt and images.txt)")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file (binary COLMAP models are cameras.bin/images.bin; or convert "
+                         f"with 'colmap model_converter --output_type TXT')") from None
+    return [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines())]
+
+
+def _floats(tokens: list[str], where: str, problems: list[str]) -> list[float] | None:
+    try:
+        return [float(t) for t in tokens]
+    except ValueError:
+        problems.append(f"{where}: expected numbers, got {' '.join(tokens)[:60]!r}")
+        return None
+
+
+def _read_cameras_txt(path: Path) -> dict[int, ColmapCamera]:
     cams: dict[int, ColmapCamera] = {}
     problems: list[str] = []
-    for ln, text in enumerate(path.read_text(errors="replace").splitlines(), 1):
-        text = text.strip()
+    for ln, text in _data_lines(path):
         if not text or text.startswith("#"):
             continue
         tok = text.split()
         where = f"line {ln}"
-        if len(tok) < 4 or tok[1] not in MODELS:
-            problems.append(f"{where}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...' with MODEL one of "
-                            f"{sorted(MODELS)}, got {text[:60]!r}")
+        if len(tok) < 4:
+            problems.append(f"{where}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...', got {text[:60]!r}")
             continue
-        if len(tok) != 4 + MODELS[tok[1]][1]:
-            problems.append(f"{where}: model {tok[1]} needs {MODELS[tok[1]][1]} PARAMS, got {len(tok) - 4}")
+        model = tok[1]
+        if model not in MODELS:
+            problems.append(f"{where}: camera MODEL {model!r} is not supported; expected one of {sorted(MODELS)} "
+                            f"(undistort others with 'colmap image_undistorter')")
+            continue
+        if len(tok) != 4 + MODELS[model][1]:
+            problems.append(f"{where}: model {model} needs {MODELS[model][1]} PARAMS, got {len(tok) - 4}")
             continue
         try:
-            cid, w, h, params = int(tok[0]), int(tok[2]), int(tok[3]), [float(v) for v in tok[4:]]
+            cid, w, h = int(tok[0]), int(tok[2]), int(tok[3])
         except ValueError:
-            problems.append(f"{where}: expected integers CAMERA_ID WIDTH HEIGHT and numeric PARAMS, got {text[:60]!r}")
+            problems.append(f"{where}: CAMERA_ID, WIDTH and HEIGHT must be integers, "
+                            f"got {tok[0]!r} {tok[2]!r} {tok[3]!r}")
             continue
-        cams[cid] = ColmapCamera(tok[1], w, h, params)
+        params = _floats(tok[4:], f"{where} PARAMS", problems)
+        if params is None:
+            continue
+        if cid in cams:
+            problems.append(f"{where}: CAMERA_ID {cid} defined twice")
+        cams[cid] = ColmapCamera(model, w, h, params)
         _check_camera(cid, cams[cid], where, problems)
     if not cams and not problems:
         problems.append("no cameras defined")
@@ -150,9 +182,7 @@ def _read_cameras_txt(path: Path) -> dict[int, ColmapCamera]:
 
 
 def _read_images_txt(path: Path) -> list[ColmapImage]:
-    if not path.is_file():
-        raise InputError(f"{path}: file not found (a COLMAP text model needs cameras.txt and images.txt)")
-    lines = [(i + 1, ln.strip()) for i, ln in enumerate(path.read_text(errors="replace").splitlines())]
+    lines = _data_lines(path)
     out: list[ColmapImage] = []
     problems: list[str] = []
     i = 0
@@ -161,18 +191,18 @@ def _read_images_txt(path: Path) -> list[ColmapImage]:
         i += 1
         if not text or text.startswith("#"):
             continue
-        i += 1  # the POINTS2D line after every image line
+        i += 1  # the POINTS2D line that follows every image line (may be empty)
         tok = text.split()
         where = f"line {ln}"
         try:
-            iid, v, cid = int(tok[0]), [float(x) for x in tok[1:8]], int(tok[8])
-            name = " ".join(tok[9:])
+            iid, cid, name = int(tok[0]), int(tok[8]), " ".join(tok[9:])
             if not name:
                 raise IndexError
         except (ValueError, IndexError):
             problems.append(f"{where}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {text[:60]!r}")
             continue
-        m = _pose(v[:4], v[4:7], where, problems)
+        v = _floats(tok[1:8], f"{where} QW..TZ", problems)
+        m = None if v is None else _pose(v[:4], v[4:7], where, problems)
         if m is not None:
             out.append(ColmapImage(iid, name, cid, m))
     if not out and not problems:

@@ -54,7 +54,7 @@ def test_manifest_key_follows_plugin_sources(tmp_path, monkeypatch):
 _EXPLAIN_KEYS = """
 import json, sys
 from splatbridge.cache import key_of
-from splatbridge.explain import identity
+from splatbridge.runner import key_identity as identity
 from splatbridge.graph import load_graph, shipped_graphs
 from splatbridge.manifest import registry
 from splatbridge.registry import discover
@@ -113,3 +113,33 @@ def test_explain_keys_from_the_manifest_equal_run_keys(tmp_path):
                         if real[k]["modules"].get(m) != fast[k]["modules"].get(m))
               or sorted(f for f in real[k] if real[k][f] != fast[k].get(f)) for k in real if fast[k]["key"] != real[k]["key"]}
     assert not differ, differ
+
+
+_CACHED_RUN = """
+import sys
+from splatbridge.cli import main
+rc = main(['run', 'quickstart', 'params.n=1500', 'params.views=2', 'params.size=24', 'nodes.surface.params.resolution=24',
+           'nodes.geometry.params.n_samples=1500', '--quiet', 'hydra.run.dir=' + sys.argv[1]])
+print(rc, sorted(m for m in ('torch', 'warp', 'OCP', 'pymeshlab', 'build123d') if m in sys.modules))
+"""
+
+
+@pytest.mark.slow
+def test_a_cached_run_imports_no_method_library(tmp_path):
+    """A run whose every node hits keys from the stored manifest and loads no method: the cached demo
+    pays for its hits, not for importing torch, Warp and OCCT (12.5 s -> 7 s on the bridge)."""
+    env = {**os.environ, "SPLATBRIDGE_CACHE": str(tmp_path / "cache")}
+    first = subprocess.run([sys.executable, "-c", _CACHED_RUN, str(tmp_path / "a")], env=env, capture_output=True,
+                           text=True, timeout=600)
+    assert first.returncode == 0 and first.stdout.split()[0] == "0", first.stderr[-2000:]
+    assert "warp" in first.stdout  # the first run computed, so it imported its methods
+    for attempt in range(3):  # a source edited meanwhile (a shared working tree) makes its entry stale: retry
+        second = subprocess.run([sys.executable, "-c", _CACHED_RUN, str(tmp_path / f"b{attempt}")], env=env,
+                                capture_output=True, text=True, timeout=600)
+        assert second.returncode == 0, second.stderr[-2000:]
+        if second.stdout.strip().endswith("[]"):
+            break
+    assert second.stdout.strip().splitlines()[-1] == "0 []", second.stdout
+    a = (tmp_path / "a" / "outputs" / "geometry").rglob("*")
+    b = (tmp_path / f"b{attempt}" / "outputs" / "geometry").rglob("*")
+    assert sorted(p.name for p in a) == sorted(p.name for p in b)  # the hit wrote the same outputs
