@@ -51,29 +51,17 @@ def test_bad_params_all_reported(chain_registry):
     assert "unknown param 'valeu' (did you mean 'value'?)" in msg
 
 
-def test_cycle(chain_registry):
-    msg = errors_of("cycle", chain_registry)
-    assert "cycle.yaml:3" in msg and "cycle: a -> c -> b -> a" in msg
-
-
-def test_unknown_output(chain_registry):
-    msg = errors_of("unknown_output", chain_registry)
-    assert "unknown_output.yaml:4" in msg and "output 'b' is not a node" in msg
-
-
-def test_bad_yaml(chain_registry):
-    msg = errors_of("bad_yaml", chain_registry)
-    assert "bad_yaml.yaml:4" in msg and "not valid YAML" in msg
-
-
-def test_bad_interpolation(chain_registry):
-    msg = errors_of("bad_interpolation", chain_registry)
-    assert "interpolation failed" in msg and "params.kk" in msg
-
-
-def test_unknown_keys(chain_registry):
-    msg = errors_of("unknown_key", chain_registry)
-    assert "unknown key 'nodes.a.parms'" in msg and "unknown key 'outputz'" in msg
+@pytest.mark.parametrize("graph, expected", [
+    ("cycle", ["cycle.yaml:3", "cycle: a -> c -> b -> a"]),
+    ("unknown_output", ["unknown_output.yaml:4", "output 'b' is not a node"]),
+    ("bad_yaml", ["bad_yaml.yaml:4", "not valid YAML"]),
+    ("bad_interpolation", ["interpolation failed", "params.kk"]),
+    ("unknown_key", ["unknown key 'nodes.a.parms'", "unknown key 'outputz'"]),
+])
+def test_graph_errors_name_the_place(chain_registry, graph, expected):
+    msg = errors_of(graph, chain_registry)
+    for part in expected:
+        assert part in msg, (part, msg)
 
 
 def test_everything_wrong_reports_everything(chain_registry):
