@@ -41,6 +41,12 @@ TINY = dict(n=2000, views=2, size=48, reps=2, warm=1, profile_steps=2)
 TARGET_MS = 40.0  # issue 19: fwd + bwd + Adam at 128², 30k Gaussians, 2 threads
 
 
+def _today(*args, **kw):
+    """Today's rasteriser as the trainer calls it in 3DGS mode without depth-normal consistency: the normal,
+    median-depth and part-id outputs, which the loss does not read, are skipped (``extra_outputs=False``)."""
+    return A.rasterize(*args, extra_outputs=False, **kw)
+
+
 def _timed_runner(step, log):
     """Wrap a step: also return the idle 2-core wall estimate from ``log`` (the module's parallel_log)."""
     def run():
@@ -119,7 +125,7 @@ def main(argv=None) -> int:
     init, cams, gt = fit_bench._step_scene(dict(P))
     runs = {"legacy": _timed_runner(fit_bench._step_runner(init, cams, gt, old.rasterize),
                                     getattr(old, "parallel_log", None)),
-            "today": _timed_runner(fit_bench._step_runner(init, cams, gt, A.rasterize), threads.parallel_log)}
+            "today": _timed_runner(fit_bench._step_runner(init, cams, gt, _today), threads.parallel_log)}
     for _ in range(P["warm"]):
         for f in runs.values():
             f()
@@ -132,7 +138,7 @@ def main(argv=None) -> int:
     tot = {k: float(np.median(np.asarray(v)[:, :3].sum(1))) * 1e3 for k, v in res.items()}
 
     A.set_threads(1)
-    prof = _profile(fit_bench._step_runner(init, cams, gt, A.rasterize), P["profile_steps"])
+    prof = _profile(fit_bench._step_runner(init, cams, gt, _today), P["profile_steps"])
     A.set_threads(args.threads)
 
     L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''})", "",

@@ -243,10 +243,13 @@ class _Run:
     def render(self, view: int, bg: torch.Tensor, accum=None) -> dict:
         p, (W, H) = self.model.params, self.size
         mode = "3dgs" if self.cfg.mode == "hybrid" else self.cfg.mode
+        extra = {}
+        if self.rasterize is _warp_rasterize and mode == "3dgs" and self.cfg.depth_normal <= 0:
+            extra["extra_outputs"] = False  # no normal / median depth / part id: the loss reads none (same bytes)
         return self.rasterize(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], self.model.sh,
                               self.views.w2c[view], self.views.intr[view], W, H, sh_degree=self.degree,
                               background=bg, absgrad_accum=accum, mode=mode, near=NEAR_FRACTION * self.extent,
-                              **self.views.occluder(view, bg))
+                              **self.views.occluder(view, bg), **extra)
 
     def evaluate(self, step: int) -> dict | None:
         """Mean PSNR / SSIM over the held-out views (given background, no exposure); recorded."""

@@ -9,6 +9,7 @@ and release the GIL), each worker with its own gradient buffer (Warp's CPU atomi
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 import torch
@@ -55,20 +56,26 @@ class _Projected:
             self.tu, self.tv, self.tw = (_zeros(n, 3, dtype=f) for _ in range(3))
             self.bin_mu = _zeros(n, 2, dtype=f)
             self.conic = _zeros(n, 3, dtype=f)  # binning ellipse
+            self.counts = None  # counted by kernels.count_tiles in _bin
         else:
             self.conic = _zeros(n, 3, dtype=f)
             self.bin_mu = self.mean2d
+            self.rec = _zeros(n, K.REC, dtype=f)  # the compositing record (kernels.REC)
+            self.counts = _zeros(n, dtype=torch.int32)  # tiles per Gaussian, counted by kernels.project
 
     def tensors(self):
         if self.mode == "surfel":
             return [self.mean2d, self.tu, self.tv, self.tw, self.depth, self.opacity, self.colors, self.normals,
                     self.radii, self.bin_mu, self.conic, self.cutoff]
-        return [self.mean2d, self.conic, self.depth, self.opacity, self.colors, self.normals, self.radii, self.cutoff]
+        return [self.mean2d, self.conic, self.depth, self.opacity, self.colors, self.normals, self.radii, self.cutoff,
+                self.rec, self.counts]
 
     def warp_outputs(self):
         """Warp views of ``tensors()``, made once (wrapping costs ~30 µs a tensor; a step used ~100)."""
         if getattr(self, "_views", None) is None:
-            self._views = _warp_views(self.tensors())
+            ts = self.tensors()
+            self._views = [_wp(t, K.vec16) if t.dim() == 2 and t.shape[1] == K.REC else v
+                           for t, v in zip(ts, _warp_views(ts))]
             self._by_id = {id(t): v for t, v in zip(self.tensors(), self._views)}
         return self._views
 
@@ -76,6 +83,60 @@ class _Projected:
         """The cached Warp view of one of ``tensors()``."""
         self.warp_outputs()
         return self._by_id[id(t)]
+
+
+class _Pool:
+    """Free 3DGS ``_Projected`` sets (with the binning and per-pixel buffers of one render) for reuse: a fit
+    renders the same N and size every step, and fresh buffers of that size cost page faults (~0.3 ms for the
+    REC array alone). A set is taken in ``forward`` and given back when its backward is done (or at once when
+    no gradient is needed), so a set is never shared by two live renders; a render whose graph is dropped
+    without a backward just leaves its set to the garbage collector. Only one size is kept."""
+
+    MAX = 2
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._free: dict[tuple, list] = {}
+
+    def take(self, n: int, mode: str, P: int) -> "_Projected":
+        if mode == "3dgs":
+            with self._lock:
+                lst = self._free.get((n, P))
+                if lst:
+                    return lst.pop()
+        proj = _Projected(n, mode)
+        proj.key = (n, P)
+        return proj
+
+    def give(self, proj: "_Projected") -> None:
+        if proj.mode != "3dgs":
+            return
+        with self._lock:
+            for k in [k for k in self._free if k != proj.key]:  # the fit's size changed: drop the old sets
+                del self._free[k]
+            lst = self._free.setdefault(proj.key, [])
+            if len(lst) < self.MAX:
+                lst.append(proj)
+
+
+_POOL = _Pool()
+
+
+def _grow(proj, name: str, size: int, dtype=torch.int32) -> torch.Tensor:
+    """A buffer of ``proj`` of at least ``size`` elements (uninitialised), kept for the next render."""
+    buf = getattr(proj, name, None)
+    if buf is None or buf.numel() < size:
+        buf = torch.empty(max(size + size // 4, 2), dtype=dtype)
+        setattr(proj, name, buf)
+    return buf[:size]
+
+
+def _zeroed(proj, name: str, shape: tuple) -> torch.Tensor:
+    """``_grow``'s buffer as a zero-filled float32 tensor of ``shape`` (numpy's fill: single-threaded)."""
+    t = _grow(proj, name, math.prod(shape), torch.float32).view(shape)
+    if t.numel():
+        t.numpy().fill(0.0)
+    return t
 
 
 def _camera_params(w2c: torch.Tensor, intrinsics: torch.Tensor, width, height, degree, near):
@@ -151,25 +212,27 @@ def _bin(proj: _Projected, width: int, height: int):
     ends = _zeros(n_tiles, dtype=torch.int32)
     if n == 0:
         return torch.zeros(0, dtype=torch.int32), starts, ends, 0
-    dkeys = torch.empty(2 * n, dtype=torch.float32)
-    order = torch.empty(2 * n, dtype=torch.int32)
+    dkeys = _grow(proj, "_dkeys", 2 * n, torch.float32)
+    order = _grow(proj, "_order", 2 * n)
     wp.launch(K.depth_keys, n, [proj.view(proj.depth), proj.view(proj.radii)], [_wp(dkeys), _wp(order)], device=_DEVICE)
     wp.utils.radix_sort_pairs(_wp(dkeys), _wp(order), n)
     order_n = order[:n].numpy()
     mean2d, conic, cutoff = proj.view(proj.bin_mu), proj.view(proj.conic), proj.view(proj.cutoff)
-    counts = torch.empty(n, dtype=torch.int32)
     n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     g_ranges = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-    _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mean2d, conic, cutoff, tiles_x, tiles_y, width,
-                                                              height], [_wp(counts)], device=_DEVICE), g_ranges)
+    counts = proj.counts
+    if counts is None:  # surfels: their binning ellipse is counted here (3DGS: by kernels.project)
+        counts = torch.empty(n, dtype=torch.int32)
+        _run_ranges(lambda a, b: wp.launch(K.count_tiles, b - a, [a, mean2d, conic, cutoff, tiles_x, tiles_y, width,
+                                                                  height], [_wp(counts)], device=_DEVICE), g_ranges)
     offsets, total = buffers.depth_rank_offsets(counts.numpy(), order_n)
     if total >= 2**31 - 1:
         raise NodeError(f"rasterize: {total} Gaussian-tile pairs exceed the int32 intersection buffer; "
                         "render at a lower resolution or with fewer/smaller Gaussians")
     offsets = torch.from_numpy(offsets)
-    keys = torch.empty(max(2 * total, 2), dtype=torch.int32)
-    ids = torch.empty(max(2 * total, 2), dtype=torch.int32)
+    keys = _grow(proj, "_keys", max(2 * total, 2))
+    ids = _grow(proj, "_ids", max(2 * total, 2))
     if total:
         _run_ranges(lambda a, b: wp.launch(K.emit_tiles, b - a, [a, mean2d, conic, cutoff, tiles_x, tiles_y, width,
                                                                  height, _wp(offsets)], [_wp(keys), _wp(ids)],
@@ -184,11 +247,11 @@ class _RasterizeFn(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means, log_scales, quats, logits, sh, oscale, w2c, intrinsics, background, part_id,
                 absgrad_accum, mesh_depth, bg_px, settings):
-        width, height, degree, near, mode, n_parts = settings
+        width, height, degree, near, mode, n_parts, extras = settings
         surfel = mode == "surfel"
         n = means.shape[0]
         dev_inputs = [t.detach().to(torch.float32).contiguous() for t in (means, log_scales, quats, logits, sh, oscale)]
-        proj = _Projected(n, mode)
+        proj = _POOL.take(n, mode, width * height)
         cam = _camera_params(w2c, intrinsics, width, height, degree, near)
         ctx.cam = cam
         kernel = SK.surfel_project if surfel else K.project
@@ -201,11 +264,16 @@ class _RasterizeFn(torch.autograd.Function):
         out = {"rgb": torch.empty(P, 3, dtype=f), "alpha": torch.empty(P, dtype=f), "depth": torch.empty(P, dtype=f),
                "median_depth": torch.empty(P, dtype=f), "normal": torch.empty(P, 3, dtype=f),
                "part_id": torch.empty(P, dtype=torch.int32)}
-        T_final = torch.empty(P, dtype=f)
-        last = torch.empty(P, dtype=torch.int32)
+        T_final = _grow(proj, "_T_final", P, f)
+        last = _grow(proj, "_last", P)
         bg = wp.vec3(*[float(v) for v in background])
-        part = part_id.to(torch.int32).contiguous() if part_id is not None else _zeros(max(n, 1), dtype=torch.int32)
-        scratch_w, scratch_done = torch.empty(P, dtype=f), torch.empty(P, dtype=torch.int32)
+        if part_id is not None:
+            part = part_id.to(torch.int32).contiguous()
+        else:
+            part = getattr(proj, "_part0", None)
+            if part is None:
+                part = proj._part0 = _zeros(max(n, 1), dtype=torch.int32)
+        scratch_w, scratch_done = _grow(proj, "_best_w", P, f), _grow(proj, "_done", P)
         occl = int(mesh_depth is not None)
         md = mesh_depth.reshape(P).to(f).contiguous() if occl else _zeros(1, dtype=f)
         bgp = bg_px.reshape(P, 3).to(f).contiguous() if occl else _zeros(1, 3, dtype=f)
@@ -223,9 +291,8 @@ class _RasterizeFn(torch.autograd.Function):
             comp = SK.surfel_composite
         else:
             row_done = buffers.scratch.get("row_done", (len(starts) * K.TILE,), torch.int32)[1]
-            shared = [_wp(starts), _wp(ends), _wp(ids), proj.view(proj.mean2d), proj.view(proj.conic),
-                      proj.view(proj.opacity), proj.view(proj.cutoff), proj.view(proj.colors), proj.view(proj.depth),
-                      proj.view(proj.normals), _wp(part), int(part_id is not None), bg, _wp(scratch_w)] + modes + [row_done]
+            shared = [_wp(starts), _wp(ends), _wp(ids), proj.view(proj.rec), int(extras), _wp(part),
+                      int(part_id is not None), bg, _wp(scratch_w)] + modes + [row_done]
             outs = [_wp(out["rgb"], wp.vec3), _wp(out["alpha"]), _wp(out["depth"]), _wp(out["median_depth"]),
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(T_final), _wp(last)]
             comp = K.composite
@@ -247,20 +314,27 @@ class _RasterizeFn(torch.autograd.Function):
         ctx.save_for_backward(means, log_scales, quats, logits, sh, oscale, ids, starts, out["depth"], T_final, last)
         H, W = height, width
         part_alpha = part_acc.reshape(max(n_parts, 1), H, W)[:n_parts] if n_parts else torch.zeros(0, H, W)
-        non_diff = [out["median_depth"], out["part_id"], proj.radii, part_alpha]
+        radii = proj.radii.clone() if proj.mode == "3dgs" else proj.radii  # a pooled set's radii are reused
+        non_diff = [out["median_depth"], out["part_id"], radii, part_alpha]
         if not surfel:
             non_diff += [out["normal"], dist]
         ctx.mark_non_differentiable(*non_diff)
+        if not any(ctx.needs_input_grad):  # no backward will read the set
+            ctx.proj = None
+            _POOL.give(proj)
         return (out["rgb"].reshape(H, W, 3), out["alpha"].reshape(H, W), out["depth"].reshape(H, W),
                 out["median_depth"].reshape(H, W), out["normal"].reshape(H, W, 3), out["part_id"].reshape(H, W),
-                proj.radii, part_alpha, dist.reshape(H, W))
+                radii, part_alpha, dist.reshape(H, W))
 
     @staticmethod
     def backward(ctx, v_rgb, v_alpha, v_depth, _vm, v_normal, _vp, _vr, _vpa, v_dist):
         means, log_scales, quats, logits, sh, oscale, ids, starts, out_depth, T_final, last = ctx.saved_tensors
-        width, height, degree, near, mode, n_parts = ctx.settings
+        width, height, degree, near, mode, n_parts, _extras = ctx.settings
         surfel = mode == "surfel"
         proj = ctx.proj
+        if proj is None:
+            raise NodeError("rasterize: a second backward through one render (retain_graph) is not supported; "
+                            "render again for each backward")
         n = means.shape[0]
         P = width * height
         f = torch.float32
@@ -287,11 +361,9 @@ class _RasterizeFn(torch.autograd.Function):
             comp_bw = SK.surfel_composite_backward
         else:
             names = ("mean2d", "conic", "opacity", "colors", "depth")
-            adj = {"mean2d": z(nt, n, 2, dtype=f), "conic": z(nt, n, 3, dtype=f), "opacity": z(nt, n, dtype=f),
-                   "colors": z(nt, n, 3, dtype=f), "depth": z(nt, n, dtype=f)}
-            shared = [_wp(starts), _wp(ids), proj.view(proj.mean2d), proj.view(proj.conic),
-                      proj.view(proj.opacity), proj.view(proj.cutoff), proj.view(proj.colors), proj.view(proj.depth),
-                      ctx.bg, occl, _wp(bgp, wp.vec3),
+            adj = {k: _zeroed(proj, "_adj_" + k, (nt, n, *dims))
+                   for k, dims in (("mean2d", (2,)), ("conic", (3,)), ("opacity", ()), ("colors", (3,)), ("depth", ()))}
+            shared = [_wp(starts), _wp(ids), proj.view(proj.rec), ctx.bg, occl, _wp(bgp, wp.vec3),
                       _wp(md), _wp(out_depth), _wp(T_final), _wp(last),
                       _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth)]
             shared += [buffers.scratch.get(name, (P,))[1] for name in ("run_T", "run_S", "g_z")]
@@ -305,7 +377,7 @@ class _RasterizeFn(torch.autograd.Function):
 
         if n and P:
             _run_static(run, ctx.chunks, nt, "composite_backward")
-        adj = {k: torch.from_numpy(v.numpy().sum(0)) for k, v in adj.items()}
+        adj = {k: v[0] if nt == 1 else torch.from_numpy(v.numpy().sum(0)) for k, v in adj.items()}
         if ctx.absgrad_accum is not None:
             ctx.absgrad_accum.add_(adj["mean2d"].norm(dim=-1).to(ctx.absgrad_accum.dtype))
 
@@ -325,13 +397,15 @@ class _RasterizeFn(torch.autograd.Function):
             else:
                 _project_backward(inputs, grads, proj, ctx.cam, adj)
         grads = [g.to(t.dtype) for g, t in zip(grads, (means, log_scales, quats, logits, sh, oscale))]
+        ctx.proj = None
+        _POOL.give(proj)
         return (*grads, None, None, None, None, None, None, None, None)
 
 
 def rasterize(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, width: int, height: int, *,
               sh_degree: int | None = None, background=None, part_id=None, near: float = 0.01,
               absgrad_accum=None, mode: str = "3dgs", part_weights=None, part_alpha: bool = False,
-              mesh_depth=None, mesh_rgb=None) -> dict[str, torch.Tensor]:
+              mesh_depth=None, mesh_rgb=None, extra_outputs: bool = True) -> dict[str, torch.Tensor]:
     """Render one camera with the Warp tile rasteriser; differentiable in rgb, alpha and depth.
 
     means (N,3), log_scales (N,3), quats (N,4 wxyz, any length), logit_opacities (N,), sh (N,K,3):
@@ -349,6 +423,8 @@ def rasterize(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, wi
     P = len(part_weights) or max(part_id)+1). ``mesh_depth`` (H,W) camera z of an opaque mesh (<= 0 or
     inf: no mesh) with ``mesh_rgb`` (H,W,3): Gaussians behind the mesh are skipped per pixel and the mesh
     colour replaces the background under the remaining transmittance (UniMGS-style one pass).
+    ``extra_outputs=False`` (3DGS): median_depth, normal and part_id are not computed and not returned (a
+    fit that reads only rgb / alpha / depth saves their per-pair work); surfels always compute them.
     """
     degree = check_inputs(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, width, height,
                           sh_degree, background, part_id, absgrad_accum, where="rasterize")
@@ -362,9 +438,13 @@ def rasterize(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, wi
     K_use = (degree + 1) ** 2
     sh_in = sh[:, :K_use] if sh.shape[1] != K_use else sh
     out = _RasterizeFn.apply(means, log_scales, quats, logit_opacities, sh_in, oscale, w2c, intrinsics, bg, part_id,
-                             absgrad_accum, md, bg_px, (int(width), int(height), degree, float(near), mode, n_parts))
+                             absgrad_accum, md, bg_px, (int(width), int(height), degree, float(near), mode, n_parts,
+                                                                bool(extra_outputs)))
     keys = ("rgb", "alpha", "depth", "median_depth", "normal", "part_id", "radii")
     res = dict(zip(keys, out[:7]))
+    if not extra_outputs and mode != "surfel":
+        for k in ("median_depth", "normal", "part_id"):
+            del res[k]
     if n_parts:
         res["part_alpha"] = out[7]
     if mode == "surfel":

@@ -50,6 +50,12 @@ TILE_MARGIN = wp.constant(1.0e-3)  # relative slack of the tile test, so float r
 # and TILE_MARGIN alone moves the bound by >= ~1e-3 px (conic eigenvalues <= 1/LOWPASS)
 SPAN_SLACK = wp.constant(1.0e-2)
 
+# one packed record per Gaussian for the compositing loops (one 64-byte read instead of eight arrays):
+# [mu.x, mu.y, conic a, b, c, opacity, thr (cut-off with TILE_MARGIN), ex, ey (pixel half extents of the
+# thr ellipse), r, g, b, camera z, normal x, y, z]
+REC = 16
+vec16 = wp.types.vector(length=REC, dtype=wp.float32)
+
 SH_C0 = wp.constant(sh.SH_C0)  # the INRIA basis constants, from splatbridge.artifacts.sh
 SH_C1 = wp.constant(sh.SH_C1)
 C2_0, C2_1, C2_2, C2_3, C2_4 = (wp.constant(c) for c in sh.SH_C2)
@@ -106,15 +112,18 @@ def project(
     mean2d: wp.array(dtype=wp.vec2), conic: wp.array(dtype=wp.vec3), depth: wp.array(dtype=float),
     opacity: wp.array(dtype=float), colors: wp.array(dtype=wp.vec3),
     normals: wp.array(dtype=wp.vec3), radii: wp.array(dtype=int), cutoff: wp.array(dtype=float),
+    rec: wp.array(dtype=vec16), counts: wp.array(dtype=int),
 ):
     """Per Gaussian (from ``i_begin``): screen mean (px), conic [a, b, c] of Σ'⁻¹, camera z, sigmoid opacity,
-    colour, camera-facing shortest axis, radius and cut-off."""
+    colour, camera-facing shortest axis, radius and cut-off; the packed compositing record ``rec`` (see
+    REC) and the number of tiles it touches (``count_tiles``'s count, fused here: one pass fewer)."""
     i = i_begin + wp.tid()
     m = means[i]
     t = rot * m + trans
     z = t[2]
     radii[i] = 0
     cutoff[i] = -1.0
+    counts[i] = 0
     if z <= near:
         return
     inv_z = 1.0 / z
@@ -148,16 +157,19 @@ def project(
     if u + r <= 0.0 or u - r >= float(width) or v + r <= 0.0 or v - r >= float(height):
         return
     inv_det = 1.0 / det
-    mean2d[i] = wp.vec2(u, v)
-    conic[i] = wp.vec3(c * inv_det, -b * inv_det, a * inv_det)
+    mu = wp.vec2(u, v)
+    q = wp.vec3(c * inv_det, -b * inv_det, a * inv_det)
+    mean2d[i] = mu
+    conic[i] = q
     depth[i] = z
     opacity[i] = o
     radii[i] = int(r)
     cutoff[i] = cut
 
     dirv = m - cam_centre
-    col = _eval_sh(sh, i, degree, wp.normalize(dirv)) + wp.vec3(0.5, 0.5, 0.5)
-    colors[i] = wp.vec3(wp.max(col[0], 0.0), wp.max(col[1], 0.0), wp.max(col[2], 0.0))
+    col_sh = _eval_sh(sh, i, degree, wp.normalize(dirv)) + wp.vec3(0.5, 0.5, 0.5)
+    col = wp.vec3(wp.max(col_sh[0], 0.0), wp.max(col_sh[1], 0.0), wp.max(col_sh[2], 0.0))
+    colors[i] = col
 
     k = int(0)
     if ls[1] < ls[k]:
@@ -168,6 +180,29 @@ def project(
     if wp.dot(cam_centre - m, n) < 0.0:
         n = -n
     normals[i] = n
+    thr = cut * (1.0 + TILE_MARGIN) + TILE_MARGIN
+    qdet = q[0] * q[2] - q[1] * q[1]
+    ex = wp.sqrt(thr * q[2] / qdet)
+    ey = wp.sqrt(thr * q[0] / qdet)
+    rv = vec16()
+    rv[0] = mu[0]
+    rv[1] = mu[1]
+    rv[2] = q[0]
+    rv[3] = q[1]
+    rv[4] = q[2]
+    rv[5] = o
+    rv[6] = thr
+    rv[7] = ex
+    rv[8] = ey
+    rv[9] = col[0]
+    rv[10] = col[1]
+    rv[11] = col[2]
+    rv[12] = z
+    rv[13] = n[0]
+    rv[14] = n[1]
+    rv[15] = n[2]
+    rec[i] = rv
+    counts[i] = _count_tiles(mu, q, thr, (width + TILE - 1) // TILE, (height + TILE - 1) // TILE, width, height)
 
 
 @wp.kernel
@@ -334,6 +369,18 @@ def _tile_hit(mu: wp.vec2, q: wp.vec3, thr: float, tx: int, ty: int, width: int,
     return _rect_maha_min(q, x0, x1, y0, y1) <= thr
 
 
+@wp.func
+def _count_tiles(mu: wp.vec2, q: wp.vec3, thr: float, tiles_x: int, tiles_y: int, width: int, height: int) -> int:
+    """Number of tiles whose pixel-centre rectangle meets the ellipse dᵀ Q d <= thr."""
+    box = _tile_box(mu, q, thr, tiles_x, tiles_y)
+    n = int(0)
+    for ty in range(box[2], box[3]):
+        for tx in range(box[0], box[1]):
+            if _tile_hit(mu, q, thr, tx, ty, width, height):
+                n += 1
+    return n
+
+
 @wp.kernel
 def count_tiles(g_begin: int, mean2d: wp.array(dtype=wp.vec2), conic: wp.array(dtype=wp.vec3),
                 cutoff: wp.array(dtype=float), tiles_x: int, tiles_y: int, width: int, height: int,
@@ -343,14 +390,8 @@ def count_tiles(g_begin: int, mean2d: wp.array(dtype=wp.vec2), conic: wp.array(d
     thr = cutoff[g]
     n = int(0)
     if thr > 0.0:
-        thr = thr * (1.0 + TILE_MARGIN) + TILE_MARGIN
-        mu = mean2d[g]
-        q = conic[g]
-        box = _tile_box(mu, q, thr, tiles_x, tiles_y)
-        for ty in range(box[2], box[3]):
-            for tx in range(box[0], box[1]):
-                if _tile_hit(mu, q, thr, tx, ty, width, height):
-                    n += 1
+        n = _count_tiles(mean2d[g], conic[g], thr * (1.0 + TILE_MARGIN) + TILE_MARGIN, tiles_x, tiles_y, width,
+                         height)
     counts[g] = n
 
 
@@ -441,6 +482,14 @@ def _axis_range(m: float, q_other: float, det: float, thr: float, lo: int, hi: i
 
 
 @wp.func
+def _axis_range_e(m: float, e: float, lo: int, hi: int) -> wp.vec2i:
+    """``_axis_range`` with the half extent e given (precomputed per Gaussian in the REC record)."""
+    i0 = wp.max(int(wp.ceil(m - e - 0.5 - SPAN_SLACK)), lo)
+    i1 = wp.min(int(wp.floor(m + e - 0.5 + SPAN_SLACK)) + 1, hi)
+    return wp.vec2i(i0, i1)
+
+
+@wp.func
 def _rows_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, y0: int, y1: int) -> wp.vec2i:
     """``_rows_of`` with det(Q) given (computed once per Gaussian)."""
     return _axis_range(mu[1], q[0], det, thr, y0, y1)
@@ -510,9 +559,7 @@ def _clear_tile(rect: wp.vec4i, width: int, start: int, out_T: wp.array(dtype=fl
 def composite(
     tile_begin: int, tiles_x: int, width: int, height: int,
     starts: wp.array(dtype=int), ends: wp.array(dtype=int), gauss_ids: wp.array(dtype=int),
-    mean2d: wp.array(dtype=wp.vec2), conic: wp.array(dtype=wp.vec3), opacity: wp.array(dtype=float),
-    cutoff: wp.array(dtype=float), colors: wp.array(dtype=wp.vec3), depth: wp.array(dtype=float),
-    normals: wp.array(dtype=wp.vec3), part: wp.array(dtype=int), has_part: int, background: wp.vec3,
+    rec: wp.array(dtype=vec16), extras: int, part: wp.array(dtype=int), has_part: int, background: wp.vec3,
     best_w: wp.array(dtype=float),
     occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
     n_parts: int, part_acc: wp.array(dtype=float), row_done: wp.array(dtype=int),
@@ -528,7 +575,9 @@ def composite(
     bit per stopped pixel, so a row whose box pixels have all stopped costs one test.
 
     A pixel that stopped early (T would fall below T_MIN) is marked by a negative out_T until the tile ends.
-    The Gaussian's attributes are read once per (Gaussian, tile), not per pixel."""
+    The Gaussian's attributes are read once per (Gaussian, tile), not per pixel, as one packed REC record.
+    ``extras`` = 0 skips the normal, median-depth and part-id outputs (left at 0 / 0 / -1): a fit that does
+    not read them saves their per-pair stores."""
     tile = tile_begin + wp.tid()
     rect = _tile_rect(tile, tiles_x, width, height)
     x0 = rect[0]
@@ -547,26 +596,27 @@ def composite(
         if n_done == n_pix:
             break
         g = gauss_ids[k]
-        mu = mean2d[g]
-        q = conic[g]
-        o = opacity[g]
-        col = colors[g]
-        zg = depth[g]
-        nrm = normals[g]
-        pg = part[g]
-        thr = cutoff[g] * (1.0 + TILE_MARGIN) + TILE_MARGIN
-        det = q[0] * q[2] - q[1] * q[1]
-        rows = _rows_of_det(mu, q, det, thr, y0, y1)
-        cols = _cols_of_det(mu, q, det, thr, x0, x1)
+        rv = rec[g]
+        mu = wp.vec2(rv[0], rv[1])
+        cols = _axis_range_e(mu[0], rv[7], x0, x1)
         if cols[1] <= cols[0]:
             continue
+        rows = _axis_range_e(mu[1], rv[8], y0, y1)
+        q = wp.vec3(rv[2], rv[3], rv[4])
+        o = rv[5]
+        thr = rv[6]
+        col = wp.vec3(rv[9], rv[10], rv[11])
+        zg = rv[12]
         cmask = _bits(cols[0] - x0, cols[1] - x0)
         for py in range(rows[0], rows[1]):
             ri = row0 + py - y0
-            if (row_done[ri] & cmask) == cmask:  # every pixel of this row's box has stopped
+            live = cmask - (row_done[ri] & cmask)  # box pixels of this row that have not stopped
+            if live == 0:
                 continue
             dy = float(py) + 0.5 - mu[1]
             for px in range(cols[0], cols[1]):
+                if ((live >> (px - x0)) & 1) == 0:  # stopped: one bit test, no Mahalanobis
+                    continue
                 maha = _pair_maha(float(px) + 0.5 - mu[0], dy, q)
                 if maha > thr:  # outside the cut-off ellipse (with its margin): α < 1/255
                     continue
@@ -589,14 +639,15 @@ def composite(
                 w = alpha * T
                 out_rgb[p] += w * col
                 out_depth[p] += w * zg
-                out_normal[p] += w * nrm
-                if out_median[p] == 0.0 and next_T <= 0.5:
-                    out_median[p] = zg
-                if w > best_w[p]:
-                    best_w[p] = w
-                    out_part[p] = pg
+                if extras != 0:
+                    out_normal[p] += w * wp.vec3(rv[13], rv[14], rv[15])
+                    if out_median[p] == 0.0 and next_T <= 0.5:
+                        out_median[p] = zg
+                    if w > best_w[p]:
+                        best_w[p] = w
+                        out_part[p] = part[g]
                 if n_parts > 0:
-                    part_acc[pg * width * height + p] += w
+                    part_acc[part[g] * width * height + p] += w
                 out_T[p] = next_T
                 out_last[p] = k + 1
     for py in range(y0, y1):
@@ -618,9 +669,7 @@ def composite(
 @wp.kernel
 def composite_backward(
     tile_begin: int, tiles_x: int, width: int, height: int,
-    starts: wp.array(dtype=int), gauss_ids: wp.array(dtype=int),
-    mean2d: wp.array(dtype=wp.vec2), conic: wp.array(dtype=wp.vec3), opacity: wp.array(dtype=float),
-    cutoff: wp.array(dtype=float), colors: wp.array(dtype=wp.vec3), depth: wp.array(dtype=float),
+    starts: wp.array(dtype=int), gauss_ids: wp.array(dtype=int), rec: wp.array(dtype=vec16),
     background: wp.vec3, occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
     out_depth: wp.array(dtype=float), out_T: wp.array(dtype=float),
     out_last: wp.array(dtype=int), v_rgb: wp.array(dtype=wp.vec3), v_alpha: wp.array(dtype=float),
@@ -667,32 +716,32 @@ def composite_backward(
     for kk in range(last_max - start):
         k = last_max - 1 - kk
         g = gauss_ids[k]
-        mu = mean2d[g]
-        q = conic[g]
-        o = opacity[g]
-        col = colors[g]
-        z = depth[g]
-        thr = cutoff[g] * (1.0 + TILE_MARGIN) + TILE_MARGIN
-        det = q[0] * q[2] - q[1] * q[1]
+        rv = rec[g]
+        mu = wp.vec2(rv[0], rv[1])
+        q = wp.vec3(rv[2], rv[3], rv[4])
+        o = rv[5]
+        thr = rv[6]
+        col = wp.vec3(rv[9], rv[10], rv[11])
+        z = rv[12]
         a_mu = wp.vec2(0.0)
         a_q = wp.vec3(0.0)
         a_o = float(0.0)
         a_c = wp.vec3(0.0)
         a_z = float(0.0)
         touched = int(0)
-        rows = _rows_of_det(mu, q, det, thr, y0, y1)
-        cols = _cols_of_det(mu, q, det, thr, x0, x1)
+        rows = _axis_range_e(mu[1], rv[8], y0, y1)
+        cols = _axis_range_e(mu[0], rv[7], x0, x1)
         for py in range(rows[0], rows[1]):
             if k >= row_last[row0 + py - y0]:  # every pixel of the row stopped before k
                 continue
             dy = float(py) + 0.5 - mu[1]
             for px in range(cols[0], cols[1]):
+                p = py * width + px
+                if k >= out_last[p]:  # the pixel stopped before k (or k lies outside its used range)
+                    continue
                 dx = float(px) + 0.5 - mu[0]
                 maha = _pair_maha(dx, dy, q)
                 if maha > thr:  # the forward's ellipse test
-                    continue
-                p = py * width + px
-                if k >= out_last[p]:
                     continue
                 if occl != 0:
                     if z > mesh_depth[p]:

@@ -291,3 +291,28 @@ def test_same_inputs_and_threads_give_the_same_bytes():
     for other in runs[1:]:
         for a, b in zip(runs[0], other):
             assert torch.equal(a, b)
+
+
+def test_skipped_outputs_and_reused_buffers_change_no_byte():
+    # issue 19: extra_outputs=False (what the 3DGS fit asks for) drops normal / median depth / part id and
+    # nothing else; renders reuse pooled buffers (a set from a finished backward or a no-grad render), and a
+    # reused set's stale entries (Gaussians culled now, visible before) must not leak into any output
+    s = _scene(0, seed=7, n=800)
+    cams = _cameras()
+
+    def run(view, **kw):
+        params = [s[k].clone().requires_grad_(True) for k in ARGS]
+        acc = torch.zeros(len(s["means"]))
+        o = rasterize(*params, *cams[view], W, H, absgrad_accum=acc, **kw)
+        (o["rgb"].square().sum() + o["depth"].sum() + o["alpha"].sum()).backward()
+        return o, [o["rgb"], o["alpha"], o["depth"], o["radii"]] + [p.grad for p in params] + [acc]
+
+    o_full, first = run(0)
+    run(1)  # another view fills the pooled set with other values (other Gaussians culled)
+    with torch.no_grad():
+        rasterize(*(s[k] for k in ARGS), *cams[2], W, H)
+    o_skip, again = run(0, extra_outputs=False)
+    assert not {"normal", "median_depth", "part_id"} & set(o_skip)
+    assert (o_full["radii"] > 0).any() and (o_full["alpha"] > 0.5).any()
+    for a, b in zip(first, again):
+        assert torch.equal(a, b)
