@@ -241,10 +241,10 @@ def time_gsplat_projection(s, w2c, Kt, res, reps):
         A._launch_project(ins, cam, proj.warp_outputs())
         t1 = time.perf_counter()
         grads = [torch.zeros_like(s[k]) for k in ARGS]
-        adj_out = [A._wp(torch.ones(n, 2), wp.vec2), A._wp(torch.ones(n, 3), wp.vec3), A._wp(torch.ones(n)),
-                   A._wp(torch.ones(n)), A._wp(torch.ones(n, 3), wp.vec3), A._wp(torch.zeros(n, 3), wp.vec3),
-                   A._wp(torch.zeros(n, dtype=torch.int32)), A._wp(torch.zeros(n)),
-                   A._wp(torch.zeros(n, A.K.REC), A.K.vec16), A._wp(torch.zeros(n, dtype=torch.int32))]
+        adj_out = [A.buffers.wp_view(torch.ones(n, 2), wp.vec2), A.buffers.wp_view(torch.ones(n, 3), wp.vec3), A.buffers.wp_view(torch.ones(n)),
+                   A.buffers.wp_view(torch.ones(n)), A.buffers.wp_view(torch.ones(n, 3), wp.vec3), A.buffers.wp_view(torch.zeros(n, 3), wp.vec3),
+                   A.buffers.wp_view(torch.zeros(n, dtype=torch.int32)), A.buffers.wp_view(torch.zeros(n)),
+                   A.buffers.wp_view(torch.zeros(n, A.K.REC), A.K.vec16), A.buffers.wp_view(torch.zeros(n, dtype=torch.int32))]
         t1b = time.perf_counter()
         A._launch_project(ins, cam, proj.warp_outputs(), A._project_inputs(*grads), adj_out)
         wf.append(t1 - t0), wb.append(time.perf_counter() - t1b)

@@ -27,7 +27,8 @@ _DEVICE = "cpu"
 # one home for the thread pool and the tensor<->Warp helpers (shared with gsplat.autograd)
 set_threads, get_threads = threads.set_threads, threads.get_threads
 parallel_log, last_thread_cpu, PARALLEL_LOG_MAX = threads.parallel_log, threads.last_thread_cpu, threads.PARALLEL_LOG_MAX
-_zeros, _wp, _warp_views = buffers.zeros, buffers.wp_view, buffers.wp_views
+_zeros, _warp_views = buffers.zeros, buffers.wp_views
+_wp = buffers.wp_tmp  # views used inside one call (cached by pointer and shape)
 _run_ranges, _run_dynamic, _run_static = threads.run_ranges, threads.run_dynamic, threads.run_static
 _split_tiles = threads.split_tiles
 _MIN_PARALLEL_PAIRS, _CHUNKS_PER_THREAD = threads.MIN_PARALLEL_PAIRS, threads.CHUNKS_PER_THREAD
@@ -74,7 +75,7 @@ class _Projected:
         """Warp views of ``tensors()``, made once (wrapping costs ~30 µs a tensor; a step used ~100)."""
         if getattr(self, "_views", None) is None:
             ts = self.tensors()
-            self._views = [_wp(t, K.vec16) if t.dim() == 2 and t.shape[1] == K.REC else v
+            self._views = [buffers.wp_view(t, K.vec16) if t.dim() == 2 and t.shape[1] == K.REC else v
                            for t, v in zip(ts, _warp_views(ts))]
             self._by_id = {id(t): v for t, v in zip(self.tensors(), self._views)}
         return self._views
@@ -152,8 +153,9 @@ def _project_inputs(means, log_scales, quats, logits, sh, oscale=None):
     """Warp views in the kernels' argument order; oscale (N,) per-Gaussian opacity factor (default 1)."""
     if oscale is None:
         oscale = torch.from_numpy(np.ones(means.shape[0], np.float32))
-    return [_wp(means, wp.vec3), _wp(log_scales, wp.vec3), _wp(quats, wp.vec4), _wp(logits), _wp(oscale),
-            _wp(sh, wp.vec3)]
+    keep = buffers.wp_view  # these views keep their tensors alive (callers pass temporaries)
+    return [keep(means, wp.vec3), keep(log_scales, wp.vec3), keep(quats, wp.vec4), keep(logits), keep(oscale),
+            keep(sh, wp.vec3)]
 
 
 def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, kernel=K.project):
@@ -356,8 +358,7 @@ class _RasterizeFn(torch.autograd.Function):
                                                   proj.opacity, proj.cutoff, proj.colors, proj.normals)]
                       + [ctx.bg, occl, _wp(bgp, wp.vec3), _wp(md), _wp(out_depth), _wp(ctx.D2), _wp(T_final),
                          _wp(last), _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth), _wp(v_normal, wp.vec3),
-                         _wp(v_dist), _wp(torch.empty(P, dtype=f)), _wp(torch.empty(P, dtype=f)),
-                         _wp(torch.empty(P, dtype=f))])
+                         _wp(v_dist)] + [buffers.wp_view(torch.empty(P, dtype=f)) for _ in range(3)])
             comp_bw = SK.surfel_composite_backward
         else:
             names = ("mean2d", "conic", "opacity", "colors", "depth")

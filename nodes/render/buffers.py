@@ -10,6 +10,7 @@ allocate and fault them in again each time.
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 
 import numpy as np
 import torch
@@ -51,6 +52,29 @@ def wp_view(t: torch.Tensor, dtype=None):
             a._tensor = t  # keeps the memory alive, as from_torch does
             return a
     return wp.from_torch(t, dtype=dtype) if dtype is not None else wp.from_torch(t)
+
+
+_TMP_VIEWS: "OrderedDict[tuple, wp.array]" = OrderedDict()
+_TMP_MAX = 512
+
+
+def wp_tmp(t: torch.Tensor, dtype=None):
+    """``wp_view`` for a view used only while the caller holds ``t`` (inside one rasteriser call): cached by
+    (data pointer, shape, dtype), so the same buffer from one call to the next (a fit's parameters, gradients,
+    pooled scratch) is wrapped once (~30 µs a wrap under load, ~70 wraps a step). The cached array does not
+    keep ``t`` alive; the key pins address, size and type, so a hit is the same memory view whatever tensor
+    now owns it."""
+    if t.device.type != "cpu" or not t.is_contiguous() or t.numel() == 0:
+        return wp_view(t, dtype)
+    key = (t.data_ptr(), tuple(t.shape), t.dtype, dtype)
+    a = _TMP_VIEWS.get(key)
+    if a is None:
+        a = wp_view(t, dtype)
+        a._tensor = None  # not kept alive by the cache (see above)
+        _TMP_VIEWS[key] = a
+        if len(_TMP_VIEWS) > _TMP_MAX:
+            _TMP_VIEWS.popitem(last=False)
+    return a
 
 
 def wp_views(tensors):
