@@ -48,3 +48,15 @@ def test_depth_rank_offsets_against_a_loop():
         want[g] = pos
         pos += counts[g]
     assert total == counts.sum() and np.array_equal(offsets, want)
+
+
+def test_call_scoped_views_are_cached_by_pointer_shape_and_type():
+    t = torch.arange(12, dtype=torch.float32).reshape(4, 3)
+    a = B.wp_tmp(t, wp.vec3)
+    assert B.wp_tmp(t, wp.vec3) is a and a.ptr == t.data_ptr() and a.shape == (4,)
+    np.testing.assert_array_equal(a.numpy(), t.numpy())
+    assert B.wp_tmp(t) is not a and B.wp_tmp(t).shape == (4, 3)  # another Warp type: another view
+    assert B.wp_tmp(t[:2], wp.vec3).shape == (2,)  # same pointer, other shape
+    nc = t.t()  # not contiguous: a fresh copy that keeps its memory
+    v = B.wp_tmp(nc)
+    np.testing.assert_array_equal(v.numpy(), nc.numpy())
