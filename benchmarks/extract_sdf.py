@@ -18,12 +18,17 @@ within 15 min on 2 cores.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# torch's OpenMP threads spin while they wait: on a loaded machine that burns 10x the CPU of the work itself
+# (fit.sdf's step at 2 threads: 0.58 s CPU spinning, 0.045 s passive). Must be set before torch loads.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "extract.md"
 INDEX = Path(__file__).resolve().parent / "RESULTS.md"
@@ -55,7 +60,11 @@ def _score(V, F, mesh, n_metric):
     return m
 
 
-def run_part(i, *, views, size, steps, every, n_metric, budget_s, tsdf_samples):
+class _Stop(Exception):
+    pass
+
+
+def run_part(i, *, views, size, steps, every, n_metric, budget_s, tsdf_samples, cpu_budget_s=None, cfg=None):
     from splatbridge.nodes.cameras.orbit import orbit
     from splatbridge.nodes.extract.marching_cubes import marching_cubes
     from splatbridge.nodes.extract.tsdf import tsdf
@@ -68,33 +77,43 @@ def run_part(i, *, views, size, steps, every, n_metric, budget_s, tsdf_samples):
     cams = orbit(mesh, n_views=views, width=size, height=size)
     target = render_mesh(mesh, cams)
     curve = []
+    cpu0 = time.process_time()
 
     def on_curve(step, seconds, fitter):
         c = time.process_time()
+        train_cpu = c - cpu0 - sum(x["score_cpu_s"] for x in curve)
         vol = fitter.volume(256)
         out = marching_cubes(vol, keep_components=1)
         m = _score(out.vertices, out.faces, mesh, n_metric)
-        curve.append({"step": step, "seconds": seconds, "chamfer_rel": m["chamfer_l1_rel"],
+        curve.append({"step": step, "seconds": seconds, "cpu_s": train_cpu, "chamfer_rel": m["chamfer_l1_rel"],
                       "chamfer_rel_p2s": m["chamfer_l1_rel_p2s"], "f0p5_p2s": m["fscore_0p5pct_p2s"],
                       "score_cpu_s": time.process_time() - c})
-        print(f"  {name} step {step} t={seconds:.0f}s chamfer {100 * m['chamfer_l1_rel']:.3f} % "
+        print(f"  {name} step {step} t={seconds:.0f}s cpu={train_cpu:.0f}s chamfer {100 * m['chamfer_l1_rel']:.3f} % "
               f"(p2s {100 * m['chamfer_l1_rel_p2s']:.3f} %)", flush=True)
+        if cpu_budget_s is not None and train_cpu >= cpu_budget_s:
+            raise _Stop
 
-    cpu0 = time.process_time()
-    res = fit_sdf(target, cams, None, SdfConfig(steps=steps, seed=SEED, threads=2, time_budget_s=budget_s),
-                  callback=on_curve, callback_every=every)
-    sdf_cpu = time.process_time() - cpu0 - sum(c["score_cpu_s"] for c in curve)
-    n_done = res.history[-1]["step"] + 1
-    if not curve or curve[-1]["step"] != n_done:
-        on_curve(n_done, res.seconds, _Final(res))
+    try:
+        res = fit_sdf(target, cams, None, SdfConfig(**{"steps": steps, "seed": SEED, "threads": 2,
+                                                      "time_budget_s": budget_s, **(cfg or {})}),
+                      callback=on_curve, callback_every=every)
+        n_done = res.history[-1]["step"] + 1
+        if not curve or curve[-1]["step"] != n_done:
+            on_curve(n_done, res.seconds, _Final(res))
+        sdf_seconds = res.seconds
+    except _Stop:
+        sdf_seconds = curve[-1]["seconds"]
+    sdf_cpu = curve[-1]["cpu_s"]
     t0 = time.perf_counter()
+    c_tsdf = time.process_time()
     g = from_samples(poisson_disk(mesh, n=tsdf_samples, seed=SEED))
     t_mid = time.perf_counter()
     out = tsdf(g, cams)
     t_tsdf = time.perf_counter() - t_mid
+    tsdf_cpu = time.process_time() - c_tsdf
     mt = _score(out.vertices, out.faces, mesh, n_metric)
     return {"name": name, "diag": float(np.linalg.norm(mesh.vertices.max(0) - mesh.vertices.min(0))), "curve": curve,
-            "sdf_seconds": res.seconds, "sdf_cpu_s": sdf_cpu, "tsdf_seconds": t_tsdf,
+            "sdf_seconds": sdf_seconds, "sdf_cpu_s": sdf_cpu, "tsdf_seconds": t_tsdf, "tsdf_cpu_s": tsdf_cpu,
             "tsdf_gaussians_seconds": t_mid - t0, "tsdf": mt}
 
 
@@ -109,16 +128,16 @@ class _Final:
 
 
 def _table(rows):
-    head = ("| part | diag mm | method | train s (wall) | Chamfer-L1 % diag (s2s) | Chamfer-L1 % diag (p2s) | F@0.5 % (p2s) |\n"
-            "|---|---|---|---|---|---|---|")
+    head = ("| part | diag mm | method | CPU s | wall s | Chamfer-L1 % diag (s2s) | Chamfer-L1 % diag (p2s) | F@0.5 % (p2s) |\n"
+            "|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         for c in r["curve"]:
-            lines.append(f"| {r['name']} | {r['diag']:.1f} | fit.sdf step {c['step']} | {c['seconds']:.0f} | "
+            lines.append(f"| {r['name']} | {r['diag']:.1f} | fit.sdf step {c['step']} | {c.get('cpu_s', float('nan')):.0f} | {c['seconds']:.0f} | "
                          f"{100 * c['chamfer_rel']:.3f} | {100 * c['chamfer_rel_p2s']:.3f} | {c['f0p5_p2s']:.4f} |")
         t = r["tsdf"]
         lines.append(f"| {r['name']} | {r['diag']:.1f} | TSDF-from-Gaussians (100 k, extract.tsdf defaults) | "
-                     f"{r['tsdf_seconds']:.0f} | {100 * t['chamfer_l1_rel']:.3f} | {100 * t['chamfer_l1_rel_p2s']:.3f} | "
+                     f"{r.get('tsdf_cpu_s', float('nan')):.0f} | {r['tsdf_seconds']:.0f} | {100 * t['chamfer_l1_rel']:.3f} | {100 * t['chamfer_l1_rel_p2s']:.3f} | "
                      f"{t['fscore_0p5pct_p2s']:.4f} |")
     return "\n".join(lines)
 
@@ -129,6 +148,12 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--tiny", action="store_true")
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--cpu-budget", type=float, default=None,
+                    help="stop a part's fit once its training CPU seconds (process_time, 2 threads) reach this")
+    ap.add_argument("--every", type=int, default=None, help="steps between curve points")
+    ap.add_argument("--save", default=None, help="write each part's row to this JSON file (list)")
+    ap.add_argument("--from-json", nargs="*", default=None, help="write the results table from saved rows; runs nothing")
+    ap.add_argument("--cfg", default=None, help="JSON dict of SdfConfig overrides")
     a = ap.parse_args(argv)
     if a.tiny:
         kw = dict(views=8, size=64, steps=a.steps or 40, every=20, n_metric=20_000, budget_s=None, tsdf_samples=10_000)
@@ -138,12 +163,24 @@ def main(argv=None):
                   budget_s=BUDGET_S, tsdf_samples=100_000)
         parts = a.parts if a.parts is not None else PARTS
     load0 = os.getloadavg()[0]
-    rows = [run_part(i, **kw) for i in parts]
+    kw["cpu_budget_s"] = a.cpu_budget
+    kw["cfg"] = json.loads(a.cfg) if a.cfg else None
+    if a.every:
+        kw["every"] = a.every
+    if a.from_json is not None:
+        rows = [r for f in a.from_json for r in json.loads(Path(f).read_text())]
+        load0 = max(r.get("load0", 0.0) for r in rows)
+    else:
+        rows = []
+        for i in parts:
+            rows.append({**run_part(i, **kw), "load0": load0})
+            if a.save:
+                Path(a.save).write_text(json.dumps(rows, indent=1, default=float))
     table = _table(rows)
     print(table)
     ok = all(r["curve"] and min(c["chamfer_rel"] for c in r["curve"]) <= TARGET_REL for r in rows)
     print(f"every part reaches Chamfer-L1 <= {100 * TARGET_REL} % of the diagonal within the budget: {ok}")
-    if a.tiny or a.no_write or a.steps is not None:
+    if a.tiny or a.no_write or (a.steps is not None and a.from_json is None):
         return 0
     body = (f"{MARKER}\n\n`python benchmarks/extract_sdf.py` — parts `generate_part({SEED_PARTS}, i)` for i in {PARTS} "
             f"(never used while developing fit.sdf, which was tuned on an analytic sphere only); {VIEWS} views of "

@@ -25,6 +25,7 @@ from .sdf_neus import S_MAX, ColorNetwork, SdfNetwork, composite, neus_alpha, se
 CUBE_MARGIN = 1.15      # the scene cube's half side = this x the largest half extent of the scene box
 MASK_ALPHA = 0.5        # target alpha above which a pixel counts as object (depth loss, visual hull)
 HULL_DILATE_PX = 2      # visual hull: alpha max-filtered by this many pixels (cells span ~1-2 px)
+BAND_REACH = 2.5        # a ray's kept samples span at least this many band half widths (see _Fitter.band_u)
 
 
 class SdfConfig(BaseModel):
@@ -35,7 +36,8 @@ class SdfConfig(BaseModel):
     time_budget_s: Annotated[float | None, Field(gt=0, description="stop after this many seconds of training; None = run all steps")] = None
     rays: Annotated[int, Field(ge=16, le=65536, description="rays per step, drawn from all training views")] = 512
     lr: Annotated[float, Field(gt=0, description="Adam learning rate (hash tables and MLPs)")] = 1e-2
-    s_lr: Annotated[float, Field(gt=0, description="Adam learning rate of log inv_s (the logistic sharpness)")] = 1e-2
+    s_lr: Annotated[float, Field(gt=0, description="Adam learning rate of log inv_s (the logistic sharpness)")] = 5e-2
+    lr_final: Annotated[float, Field(gt=0, le=1, description="learning rates decay (cosine) to this fraction of themselves at the last step (of 'steps')")] = 0.1
     march_steps: Annotated[int, Field(ge=16, le=4096, description="ray-marching steps across the cube side (sample spacing 2/march_steps u)")] = 256
     max_samples: Annotated[int, Field(ge=4, le=4096, description="at most this many (the first) occupied samples per ray")] = 48
     n_levels: Annotated[int, Field(ge=1, le=24, description="hash-grid levels")] = 12
@@ -46,7 +48,7 @@ class SdfConfig(BaseModel):
     occupancy_resolution: Annotated[int, Field(ge=8, le=256, description="occupancy-grid cells along the cube side")] = 64
     occupancy_every: Annotated[int, Field(ge=1, description="steps between occupancy-grid updates")] = 32
     hull_steps: Annotated[int, Field(ge=0, description="init=sphere: sample the whole visual hull (not the SDF band) for the first steps")] = 100
-    occupancy_band: Annotated[float, Field(gt=0, description="cells kept where |sdf| < band x cell size")] = 3.0
+    occupancy_band: Annotated[float, Field(gt=0, description="cells kept where |sdf| < band x cell diagonal (capped so that max_samples reach through it)")] = 3.0
     rgb_weight: Annotated[float, Field(ge=0, description="L1 colour loss weight")] = 1.0
     mask_weight: Annotated[float, Field(ge=0, description="BCE of accumulated opacity vs target alpha; used only when alpha is informative (some pixels < 1)")] = 0.1
     depth_weight: Annotated[float, Field(ge=0, description="L1 of expected vs target depth (u units); used only when the RenderSet has depth")] = 1.0
@@ -233,6 +235,7 @@ class _Fitter:
                    + list(self.color_net.parameters()), "eps": 1e-15},
                   {"params": [self.log_inv_s], "eps": 1e-15, "lr": cfg.s_lr}]
         self.opt = torch.optim.Adam(params, lr=cfg.lr, betas=(0.9, 0.99))
+        self.base_lrs = [g["lr"] for g in self.opt.param_groups]
         self.delta = 2.0 / cfg.march_steps
         self.step_i = 0
         if cfg.init == "gaussians":
@@ -254,8 +257,18 @@ class _Fitter:
         with torch.no_grad():
             s = torch.cat([self.sdf_net.sdf(c) for c in torch.split(pts, 65536)])
         occ = torch.zeros_like(self.hull)
-        occ[idx] = s.abs() < cfg.occupancy_band * cell * math.sqrt(3)
-        self.occ = occ
+        occ[idx] = s.abs() < self.band_u()
+        self.occ = occ if bool(occ.any()) else self.hull.clone()  # no zero crossing in the hull: start over from it
+
+    def band_u(self) -> float:
+        """Half width (u) of the occupied band around the zero level set. A ray keeps only its first
+        ``max_samples`` occupied samples, so a band wider than they reach would end rays before the surface
+        and bias it outwards (rays must terminate inside their samples): the band is capped at
+        max_samples x step / BAND_REACH (rays up to ~65 degrees off the normal still cross it), but never
+        below one cell diagonal, so no surface cell is dropped."""
+        cell = 2.0 / self.cfg.occupancy_resolution
+        reach = self.cfg.max_samples * self.delta / BAND_REACH
+        return max(min(self.cfg.occupancy_band * cell * math.sqrt(3), reach), cell * math.sqrt(3))
 
     # -- init from Gaussians: SDF of the opacity field's occupancy, pre-fitted
     def _init_from_gaussians(self, g: Gaussians) -> None:
@@ -336,7 +349,12 @@ class _Fitter:
                 loss = loss + cfg.depth_weight * l_depth
                 stats["depth_l1"] = float(l_depth.detach())
         self.opt.zero_grad()
-        loss.backward()
+        if loss.requires_grad:  # else no ray met an occupied cell: nothing to learn from this batch
+            loss.backward()
+        if cfg.lr_final < 1.0:
+            k = 0.5 * (1 + math.cos(math.pi * min(1.0, self.step_i / max(cfg.steps - 1, 1))))
+            for g, lr0 in zip(self.opt.param_groups, self.base_lrs):
+                g["lr"] = lr0 * (cfg.lr_final + (1 - cfg.lr_final) * k)
         self.opt.step()
         self.step_i += 1
         stats.update(loss=float(loss.detach()), eikonal=float(eik.detach()), samples=int(len(pts)), inv_s=float(inv_s.detach()))

@@ -30,13 +30,14 @@ def sphere_views():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 22 open: 200 tiny-config steps give a 1.9 % radius error (20.38 vs "
-                   "20.0), target < 0.5 %; deterministic, so it fails the same way until fit.sdf converges faster")
 def test_sphere_radius_error_below_half_percent(sphere_views):
     _, cams, target = sphere_views
-    vol = fit_sdf_node(target, cams, steps=200, seed=0, **TINY)
+    # 1 thread: results depend on the thread count, and one thread costs the least CPU on a shared machine.
+    # Measured (fit.sdf v2, seeds 0 / 1 / 2): mesh mean radius +0.02 / +0.14 / +0.16 %, spread (std) 1.2-1.3 %.
+    vol = fit_sdf_node(target, cams, steps=200, seed=0, **dict(TINY, threads=1))
     assert vol.quantity == "sdf" and vol.values.shape == (64, 64, 64)
     m = marching_cubes(vol, keep_components=1)
+    # the radius is measured on the extracted mesh (vertices of extract.marching_cubes at 64³), not on rays
     r = np.linalg.norm(m.vertices, axis=1)  # the icosphere is centred at the origin
     # icosphere level 5: its vertices at R, face centres at R(1 - 1.2e-4); reference radius R
     assert abs(r.mean() - RADIUS) / RADIUS < 0.005
