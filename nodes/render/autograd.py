@@ -181,14 +181,16 @@ def _project_backward(inputs, grads, proj, cam, adj) -> None:
     means, log_scales, quats, logits, sh, oscale = inputs
     n = means.shape[0]
     rot, trans, centre, fx, fy, _cx, _cy, width, height, degree, _near = cam
-    v_means_sh = _zeros(n, 3)
+    v_means_sh = _zeros(n, 3) if degree > 0 else None
     geo_in = [_wp(means, wp.vec3), _wp(log_scales, wp.vec3), _wp(quats, wp.vec4), _wp(logits), _wp(oscale),
               proj.view(proj.radii), rot, trans, fx, fy, width, height]
     geo_adj = [_wp(adj["mean2d"], wp.vec2), _wp(adj["conic"], wp.vec3), _wp(adj["depth"]), _wp(adj["opacity"])]
-    geo_out = [_wp(grads[0], wp.vec3), _wp(grads[1], wp.vec3), _wp(grads[2], wp.vec4), _wp(grads[3]), _wp(grads[5])]
-    sh_in = [_wp(means, wp.vec3), _wp(sh, wp.vec3), centre, degree]
-    sh_adj = [_wp(v_means_sh, wp.vec3), _wp(grads[4], wp.vec3), wp.vec3(0.0, 0.0, 0.0), 0]
-    colors_out, v_colors = [proj.view(proj.colors)], [_wp(adj["colors"], wp.vec3)]
+    geo_out = [_wp(grads[0], wp.vec3), _wp(grads[1], wp.vec3), _wp(grads[2], wp.vec4), _wp(grads[3]), _wp(grads[5]),
+               int(degree == 0), proj.view(proj.colors), _wp(adj["colors"], wp.vec3), _wp(grads[4], wp.vec3)]
+    if degree > 0:
+        sh_in = [_wp(means, wp.vec3), _wp(sh, wp.vec3), centre, degree]
+        sh_adj = [_wp(v_means_sh, wp.vec3), _wp(grads[4], wp.vec3), wp.vec3(0.0, 0.0, 0.0), 0]
+        colors_out, v_colors = [proj.view(proj.colors)], [_wp(adj["colors"], wp.vec3)]
 
     def run(a, b):
         wp.launch(K.project_backward, b - a, geo_in + [a] + geo_adj, geo_out, device=_DEVICE)
@@ -201,8 +203,6 @@ def _project_backward(inputs, grads, proj, cam, adj) -> None:
     _run_ranges(run, [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
     if degree > 0:
         grads[0] += v_means_sh
-    else:  # colour = max(0, C0·f_dc + 0.5): the adjoint Warp would generate, without a launch
-        grads[4][:, 0] += adj["colors"] * torch.tensor(K.SH_C0, dtype=torch.float32) * (proj.colors > 0)
 
 
 def _bin(proj: _Projected, width: int, height: int):

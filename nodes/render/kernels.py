@@ -242,13 +242,27 @@ def project_backward(
     v_opacity: wp.array(dtype=float),
     v_means: wp.array(dtype=wp.vec3), v_log_scales: wp.array(dtype=wp.vec3), v_quats: wp.array(dtype=wp.vec4),
     v_logits: wp.array(dtype=float), v_oscale: wp.array(dtype=float),
+    dc_only: int, colors: wp.array(dtype=wp.vec3), v_colors: wp.array(dtype=wp.vec3), v_sh: wp.array2d(dtype=wp.vec3),
 ):
     """Hand-written adjoint of ``project``'s screen mean, conic, depth and opacity (EWA, frustum clamp,
     conic inverse, quaternion normalisation, sigmoid); ~3× cheaper than Warp's generated adjoint, which
-    replays the whole kernel. The colour's adjoint comes from ``sh_colors``. Culled Gaussians get zeros."""
+    replays the whole kernel. The colour's adjoint comes from ``sh_colors``, or here when ``dc_only`` (SH
+    degree 0: colour = max(0, C0·f_dc + 0.5), so ∂f_dc = C0·∂colour where the colour is positive). Culled
+    Gaussians get zeros."""
     i = i_begin + wp.tid()
     if radii[i] == 0:
         return
+    if dc_only != 0:
+        col = colors[i]
+        vc = v_colors[i]
+        vs = v_sh[i, 0]
+        if col[0] > 0.0:
+            vs[0] = vs[0] + vc[0] * SH_C0
+        if col[1] > 0.0:
+            vs[1] = vs[1] + vc[1] * SH_C0
+        if col[2] > 0.0:
+            vs[2] = vs[2] + vc[2] * SH_C0
+        v_sh[i, 0] = vs
     m = means[i]
     t = rot * m + trans
     z = t[2]
