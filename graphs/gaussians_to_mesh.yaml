@@ -1,6 +1,6 @@
 name: gaussians_to_mesh
 description: CAD flanged shaft -> Gaussians fitted to ray-cast renders -> every mesh extractor (TSDF, Poisson from depth, Poisson from centres, surfels, opacity level set, ball pivoting) -> repair -> one metrics row per method against the exact tessellated CAD.
-params: {n: 30000, views: 24, size: 192, iterations: 300, resolution: 256, seed: 0}
+params: {n: 30000, views: 24, size: 192, iterations: 300, resolution: 256, metric_samples: 200000, seed: 0}
 nodes:
   cad:      {op: cad.template, params: {template: flanged_shaft}}
   mesh:     {op: cad.tessellate, inputs: {cad: cad}, params: {tolerance: 0.01}}
@@ -24,12 +24,12 @@ nodes:
   centers_clean:  {op: repair.remove_small_components, inputs: {mesh: centers}, params: {min_area_fraction: 0.01}}
   surfels_clean:  {op: repair.remove_small_components, inputs: {mesh: surfels}, params: {min_area_fraction: 0.01}}
   pivoting_clean: {op: repair.remove_non_manifold, inputs: {mesh: pivoting}}
-  score_tsdf:     {op: evaluate.mesh, inputs: {pred: tsdf_closed, reference: mesh}}
-  score_poisson:  {op: evaluate.mesh, inputs: {pred: poisson_clean, reference: mesh}}
-  score_centers:  {op: evaluate.mesh, inputs: {pred: centers_clean, reference: mesh}}
-  score_surfels:  {op: evaluate.mesh, inputs: {pred: surfels_clean, reference: mesh}}
-  score_levelset: {op: evaluate.mesh, inputs: {pred: levelset, reference: mesh}}
-  score_pivoting: {op: evaluate.mesh, inputs: {pred: pivoting_clean, reference: mesh}}
+  score_tsdf:     {op: evaluate.mesh, inputs: {pred: tsdf_closed, reference: mesh}, params: {n_samples: "${params.metric_samples}"}}
+  score_poisson:  {op: evaluate.mesh, inputs: {pred: poisson_clean, reference: mesh}, params: {n_samples: "${params.metric_samples}"}}
+  score_centers:  {op: evaluate.mesh, inputs: {pred: centers_clean, reference: mesh}, params: {n_samples: "${params.metric_samples}"}}
+  score_surfels:  {op: evaluate.mesh, inputs: {pred: surfels_clean, reference: mesh}, params: {n_samples: "${params.metric_samples}"}}
+  score_levelset: {op: evaluate.mesh, inputs: {pred: levelset, reference: mesh}, params: {n_samples: "${params.metric_samples}"}}
+  score_pivoting: {op: evaluate.mesh, inputs: {pred: pivoting_clean, reference: mesh}, params: {n_samples: "${params.metric_samples}"}}
   table:
     op: evaluate.mesh_table
     inputs: {m0: score_tsdf, m1: score_poisson, m2: score_centers, m3: score_surfels, m4: score_levelset, m5: score_pivoting}
