@@ -136,6 +136,7 @@ def main(argv=None) -> int:
     load1 = os.getloadavg()[0]
     med = {k: np.median(np.asarray(v), 0) * 1e3 for k, v in res.items()}  # fwd, bwd, opt, cpu, idle (ms)
     tot = {k: float(np.median(np.asarray(v)[:, :3].sum(1))) * 1e3 for k, v in res.items()}
+    best = {k: float(np.min(np.asarray(v)[:, 3])) * 1e3 for k, v in res.items()}  # least disturbed step, CPU ms
 
     A.set_threads(1)
     prof = _profile(fit_bench._step_runner(init, cams, gt, _today), P["profile_steps"])
@@ -150,16 +151,24 @@ def main(argv=None) -> int:
          f"{load1:.1f} on {os.cpu_count()} cores: other engineers share the machine, so wall times are inflated; "
          "CPU times and the idle estimate are the figures to compare.", "",
          "| path | fwd wall (ms) | bwd wall (ms) | Adam wall (ms) | fwd+bwd+Adam wall (ms) | CPU per step, all "
-         "threads (ms) | idle 2-core estimate (ms) |", "|---|---|---|---|---|---|---|"]
+         "threads (ms) | best CPU per step (ms) | idle 2-core estimate (ms) |", "|---|---|---|---|---|---|---|---|"]
     for k in runs:
         f, b, o, c, e = med[k]
-        L.append(f"| {k} | {f:.1f} | {b:.1f} | {o:.1f} | {tot[k]:.1f} | {c:.1f} | "
+        L.append(f"| {k} | {f:.1f} | {b:.1f} | {o:.1f} | {tot[k]:.1f} | {c:.1f} | {best[k]:.1f} | "
                  f"{'-' if np.isnan(e) else f'{e:.1f}'} |")
     ratio_e = med["legacy"][4] / med["today"][4] if not np.isnan(med["legacy"][4]) else float("nan")
     L += [f"| **ratio legacy / today** | {med['legacy'][0] / med['today'][0]:.2f}× | "
           f"{med['legacy'][1] / med['today'][1]:.2f}× | {med['legacy'][2] / med['today'][2]:.2f}× | "
           f"**{tot['legacy'] / tot['today']:.2f}×** | **{med['legacy'][3] / med['today'][3]:.2f}×** | "
-          f"{'-' if np.isnan(ratio_e) else f'{ratio_e:.2f}×'} |", ""]
+          f"{best['legacy'] / best['today']:.2f}× | {'-' if np.isnan(ratio_e) else f'{ratio_e:.2f}×'} |", "",
+          "CPU per step: median over the steps; best: the least disturbed step (the minimum), the steadier "
+          "figure on a loaded machine. "
+          f"{'(Tiny scene, not the demo) ' if args.tiny else ''}The demo fits 1000 steps at 128²: from CPU per "
+          "step × 1000 that is "
+          f"{med['today'][3]:.0f} s of CPU today (best step: {best['today']:.0f} s) against "
+          f"{med['legacy'][3]:.0f} s ({best['legacy']:.0f} s) before issue 19, spread over 2 cores where the "
+          "compositing and projection run in parallel (the idle estimate), plus density control, evaluations "
+          "and I/O.", ""]
     L += ["Where a step goes (today, 1 thread, CPU ms per step, "
           f"mean of {P['profile_steps']} steps):", "", "| part | CPU ms |", "|---|---|"]
     L += [f"| {k} | {v:.2f} |" for k, v in prof.items()]
