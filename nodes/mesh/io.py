@@ -111,7 +111,11 @@ def _load_parts(path: Path, notes: list[str]):
                     labels[name] = str(ex["label"])
                 try:
                     prim = js["meshes"][nd["mesh"]]["primitives"][0]
-                    colors[name] = [float(c) for c in js["materials"][prim["material"]]["pbrMetallicRoughness"]["baseColorFactor"][:3]]
+                    pbr = js["materials"][prim["material"]]["pbrMetallicRoughness"]
+                    if "baseColorFactor" in pbr:
+                        colors[name] = [float(c) for c in pbr["baseColorFactor"][:3]]
+                    elif "baseColorTexture" in pbr:  # the glTF default factor is 1 (trimesh reports a grey)
+                        colors[name] = [1.0, 1.0, 1.0]
                 except (KeyError, IndexError, TypeError):
                     pass
         names = sorted(loaded.graph.nodes_geometry, key=lambda n: (order.get(n, len(order)), str(n)))
@@ -269,7 +273,7 @@ def _colors(g):
     return rgb, vc
 
 
-@node("mesh.load", version="2")
+@node("mesh.load", version="3")
 def load(
     *,
     path: InputPath,
