@@ -171,47 +171,41 @@ def tangent_cuts(items: list[dict], points: np.ndarray, normals: np.ndarray, rea
     is cut instead by the plane halfway between their contact points (normal from one contact region to
     the other). Returns [(k, origin (3,), normal (3,) pointing away from primitive k)], one per side.
     """
+    from .cells import tangent_pairs  # creases are left out: there the faces cross and General Fuse finds the edge
+
     idx = [np.asarray(it["inliers"], np.int64) for it in items]
     trees = [cKDTree(points[i]) for i in idx]
     cuts = []
-    for a in range(len(items)):
-        for b in range(a + 1, len(items)):
-            d, j = trees[b].query(points[idx[a]], distance_upper_bound=reach)
-            near = np.isfinite(d)
-            if near.sum() < 3:
-                continue
-            ia, ib = idx[a][near], idx[b][j[near]]
-            if np.abs((normals[ia] * normals[ib]).sum(1)).mean() < cos_min:
-                continue  # a crease: the faces cross and General Fuse finds the edge
-            d2, j2 = trees[a].query(points[idx[b]], distance_upper_bound=reach)
-            ib2 = idx[b][np.isfinite(d2)]
-            if len(ib2) < 3:
-                continue
-            C = np.concatenate([points[ia], points[ib2]])
-            o = 0.5 * (points[ia].mean(0) + points[ib2].mean(0))  # balanced: each side weighs the same
-            _, sv, vt = np.linalg.svd(C - o, full_matrices=False)
-            ns = normals[ia] * np.sign(normals[ia] @ normals[ia][0])[:, None]
-            ns = ns.mean(0)
-            if np.linalg.norm(ns) > 0.5:  # one common normal: a straight contact (fillet on a plane),
-                nrm = np.cross(vt[0], ns)  # cut by the plane through the line and that normal
-            else:  # the normal turns round: a closed planar contact curve (cap on a cylinder)
-                nrm = vt[2]
-            if np.linalg.norm(nrm) < 1e-12:
-                continue
-            nrm /= np.linalg.norm(nrm)
-            if (points[ib2].mean(0) - points[ia].mean(0)) @ nrm < 0:
-                nrm = -nrm
-            # slide the cut to the touching curve: there the distance from one surface to the other is 0 and
-            # grows quadratically on both sides; fit that parabola over the contact points of both
-            if "bspline" not in (items[a]["type"], items[b]["type"]):  # analytic distances needed
-                pa, pb = shapes.from_dict(items[a]["type"], items[a]["params"]), shapes.from_dict(items[b]["type"], items[b]["params"])
-                da = shapes.distances(items[b]["type"], pb[None], points[ia], normals[ia])[0][0]
-                db = shapes.distances(items[a]["type"], pa[None], points[ib2], normals[ib2])[0][0]
-                sc = np.r_[(points[ia] - o) @ nrm, (points[ib2] - o) @ nrm]
-                c2, c1, _ = np.polyfit(sc, np.r_[da, db], 2)
-                if c2 > 0 and sc.min() < -c1 / (2 * c2) < sc.max():
-                    o = o - c1 / (2 * c2) * nrm
-            cuts += [(a, o, nrm), (b, o, -nrm)]
+    for a, b, ia, ib in tangent_pairs(items, points, normals, reach, cos_min, contacts=True):
+        d2, j2 = trees[a].query(points[idx[b]], distance_upper_bound=reach)
+        ib2 = idx[b][np.isfinite(d2)]
+        if len(ib2) < 3:
+            continue
+        C = np.concatenate([points[ia], points[ib2]])
+        o = 0.5 * (points[ia].mean(0) + points[ib2].mean(0))  # balanced: each side weighs the same
+        _, sv, vt = np.linalg.svd(C - o, full_matrices=False)
+        ns = normals[ia] * np.sign(normals[ia] @ normals[ia][0])[:, None]
+        ns = ns.mean(0)
+        if np.linalg.norm(ns) > 0.5:  # one common normal: a straight contact (fillet on a plane),
+            nrm = np.cross(vt[0], ns)  # cut by the plane through the line and that normal
+        else:  # the normal turns round: a closed planar contact curve (cap on a cylinder)
+            nrm = vt[2]
+        if np.linalg.norm(nrm) < 1e-12:
+            continue
+        nrm /= np.linalg.norm(nrm)
+        if (points[ib2].mean(0) - points[ia].mean(0)) @ nrm < 0:
+            nrm = -nrm
+        # slide the cut to the touching curve: there the distance from one surface to the other is 0 and
+        # grows quadratically on both sides; fit that parabola over the contact points of both
+        if "bspline" not in (items[a]["type"], items[b]["type"]):  # analytic distances needed
+            pa, pb = shapes.from_dict(items[a]["type"], items[a]["params"]), shapes.from_dict(items[b]["type"], items[b]["params"])
+            da = shapes.distances(items[b]["type"], pb[None], points[ia], normals[ia])[0][0]
+            db = shapes.distances(items[a]["type"], pa[None], points[ib2], normals[ib2])[0][0]
+            sc = np.r_[(points[ia] - o) @ nrm, (points[ib2] - o) @ nrm]
+            c2, c1, _ = np.polyfit(sc, np.r_[da, db], 2)
+            if c2 > 0 and sc.min() < -c1 / (2 * c2) < sc.max():
+                o = o - c1 / (2 * c2) * nrm
+        cuts += [(a, o, nrm), (b, o, -nrm)]
     return cuts
 
 
@@ -249,6 +243,12 @@ FUSE_WALL_FACTOR = 40.0
 SEARCH_BUDGETS = 2.0  # the bisection fallback may spend this many per-fuse budgets (CPU) in all
 FUSE_WALL_SLACK_S = 60.0
 CELL_MAX_UNSUPPORTED = 0.25  # a cell solid with more of its area away from the samples falls back to General Fuse
+# the cell complex is tried with these MakerVolume fuzzy values (multiples of the tolerance) and tangent growths
+# (share of the support distance; None: cells.TANGENT_GROWTH) in turn, until one gives a trusted solid; tuned on
+# the tuning half of benchmarks/reverse.py: the faces pinched at near-tangent contacts (BRepCheck: intersecting
+# wires) depend on both
+CELL_MIN_COVER = 0.9  # ... or when its surface lies near fewer of the samples than this share
+CELL_TRIES = ((1.0, None), (0.1, None), (3.0, None), (10.0, None), (10.0, 0.3))  # (fuzzy / tolerance, tangent growth)
 
 
 _FUSE_CPU = threading.local()  # .spent: CPU seconds of this thread's budgeted (forked) fuses so far
@@ -546,24 +546,34 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     if use_cells:  # the cell complex closes by construction; General Fuse + fragment selection is the fallback
         from . import cells as _cells
 
-        progress(1, 4, "building cells")
-        try:
-            shape, info = _cells.cell_brep_forked(cpu_budget_s, faces, items, points, normals,
-                                                  support_distance=support_distance, tolerance=tolerance,
-                                                  fuzzy=tolerance, margin=margin)
-            info.update(tangent_cuts=0, fuzzy_tried=[tolerance], fuse_failures=[], dropped_primitives=[])
+        tried, why_cells = [], []
+        for factor, growth in CELL_TRIES:  # near-tangent contacts come out as pinched (invalid) faces at one
+            fuzzy = factor * tolerance  # fuzzy value and clean at another
+            progress(1, 4, f"building cells (fuzzy {fuzzy:.3g})")
+            tried.append(fuzzy)
+            try:
+                shape, info = _cells.cell_brep_forked(cpu_budget_s, faces, items, points, normals,
+                                                      support_distance=support_distance, tolerance=tolerance,
+                                                      fuzzy=fuzzy, margin=margin, tangent_growth=growth)
+            except FuseFailed as exc:
+                why_cells.append(f"fuzzy {fuzzy:.3g}: {exc}")
+                continue
+            info.update(tangent_cuts=0, fuzzy_tried=list(tried), fuse_failures=list(why_cells), dropped_primitives=[],
+                        cell_tries=len(tried), tangent_growth=_cells.TANGENT_GROWTH if growth is None else growth)
             off = info["unsupported_area"] / max(info["area"], 1e-300)
-            if info["is_solid"] and off <= CELL_MAX_UNSUPPORTED:
+            cover = info["sample_cover"]
+            if info["is_solid"] and off <= CELL_MAX_UNSUPPORTED and cover >= CELL_MIN_COVER:
                 progress(4, 4, "done")
                 return shape, info
             if info["is_solid"]:
-                info["why_not_trusted"] = (f"{100 * off:.0f} % of the cell solid's area lies away from the samples "
-                                           f"(over {100 * CELL_MAX_UNSUPPORTED:.0f} %): General Fuse tried first")
-                if off <= 2 * CELL_MAX_UNSUPPORTED:  # beyond that it is not this part
+                info["why_not_trusted"] = (
+                    f"{100 * off:.0f} % of the cell solid's area lies away from the samples (at most "
+                    f"{100 * CELL_MAX_UNSUPPORTED:.0f} % trusted), its surface is near {100 * cover:.0f} % of the "
+                    f"samples (at least {100 * CELL_MIN_COVER:.0f} % trusted)")
+                if off <= 2 * CELL_MAX_UNSUPPORTED and cover >= CELL_MIN_COVER and cell_result is None:
                     cell_result = (shape, info)
-            cell_failure = "cell complex: " + (info["why_not_solid"] or info["why_not_trusted"])
-        except FuseFailed as exc:
-            cell_failure = f"cell complex: {exc}"
+            why_cells.append(f"fuzzy {fuzzy:.3g}: " + (info["why_not_solid"] or info["why_not_trusted"]))
+        cell_failure = "cell complex: " + "; ".join(why_cells)
     size = 4 * float(np.linalg.norm(points.max(0) - points.min(0))) + 4 * margin
     cuts = tangent_cuts(items, points, normals, 2 * support_distance)
     for k, o, nrm in cuts:

@@ -257,6 +257,27 @@ def boundary_solid(cells, inside, table, tolerance):
     return comp, n_free, len(shells), used
 
 
+def sample_cover(shape, points, reach, deflection, seed: int = 0, max_points: int = 400000) -> float:
+    """Share of ``points`` within ``reach`` of the surface of ``shape`` (meshed at ``deflection``, then sampled
+    area-uniformly at a spacing of reach / 3 with a fixed seed): a closed solid that lost part of the part
+    (cells voted wrong, a wall closed over) covers few samples."""
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+
+    BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
+    T = [t for t in (_brep.face_triangles(f) for f in _subshapes(shape, "face")) if len(t)]
+    if not T or not len(points):
+        return 0.0
+    T = np.concatenate(T)
+    a = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+    n = int(min(max_points, max(1000, a.sum() / (reach / 3) ** 2)))
+    rng = np.random.default_rng(seed)
+    k = rng.choice(len(T), n, p=a / a.sum())
+    r1, r2 = np.sqrt(rng.random(n)), rng.random(n)
+    X = (1 - r1)[:, None] * T[k, 0] + (r1 * (1 - r2))[:, None] * T[k, 1] + (r1 * r2)[:, None] * T[k, 2]
+    X = np.concatenate([X, T.reshape(-1, 3)])
+    return float((cKDTree(X).query(points, distance_upper_bound=reach)[0] < reach).mean())
+
+
 def _volume(shape) -> float:
     from OCP.BRepGProp import BRepGProp
     from OCP.GProp import GProp_GProps
@@ -268,7 +289,7 @@ def _volume(shape) -> float:
 
 def cell_brep(faces: list, items: list[dict], points, normals, *, support_distance, tolerance, fuzzy, margin,
               unify: bool = True, seal: bool = False, leftovers: bool = True,
-              cross_tangents: bool = True):
+              cross_tangents: bool = True, tangent_growth: float = None, seal_overlap: float | None = None):
     """The closed B-rep of ``faces`` (one per primitive in ``items``) by the cell complex; (shape, info)."""
     from OCP.BRepCheck import BRepCheck_Analyzer
 
@@ -276,7 +297,8 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
     n_grown = 0
     if cross_tangents:
         grown_items, n_grown = make_tangents_cross(items, points, normals, 2 * support_distance,
-                                                   TANGENT_GROWTH * support_distance)
+                                                   (TANGENT_GROWTH if tangent_growth is None else tangent_growth)
+                                                   * support_distance)
         if n_grown:
             faces = list(faces)
             for k, it in enumerate(grown_items):
@@ -286,7 +308,9 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
     if leftovers:
         lf, li = leftover_faces(items, points, normals, support_distance)
         faces, items = list(faces) + lf, list(items) + li
-    seals = seal_faces(items, points, normals, 2 * support_distance, margin) if seal else []
+    faces = list(faces)
+    seals = seal_faces(items, points, normals, 2 * support_distance, margin, overlap=seal_overlap,
+                       faces=faces) if seal else []
     box = _box_faces(lo, hi)
     cells, origin = make_cells(list(faces) + seals + box, fuzzy)
     inside, table, votes = label_cells(cells, points, normals, support_distance, max(margin / 8, 1e-6))
@@ -298,9 +322,12 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
     solids = _subshapes(shape, "solid")
     if unify and solids:
         try:
+            from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
             from OCP.ShapeUpgrade import ShapeUpgrade_UnifySameDomain
 
-            u = ShapeUpgrade_UnifySameDomain(shape, True, True, False)
+            # on a copy: UnifySameDomain changes shared sub-shapes in place, so a result rejected as invalid
+            # would leave the original invalid too (measured: thin_cup_06, a valid cell solid made invalid)
+            u = ShapeUpgrade_UnifySameDomain(BRepBuilderAPI_Copy(shape).Shape(), True, True, False)
             u.Build()
             if BRepCheck_Analyzer(u.Shape()).IsValid():
                 shape = u.Shape()
@@ -308,6 +335,7 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
             pass
     from OCP.BRepTools import BRepTools
 
+    cover = sample_cover(shape, points, support_distance, max(margin / 8, 1e-6))
     BRepTools.Clean_s(shape)  # drop the coarse labelling mesh: whoever meshes the result picks its own deflection
     valid = bool(BRepCheck_Analyzer(shape).IsValid())
     solids = _subshapes(shape, "solid")
@@ -328,7 +356,7 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
         "face_type_areas": {t: float(a) for t, (_, a) in sorted(per_type.items())},
         "surface_types": sorted(per_type), "fuzzy": fuzzy, "free_edges": int(n_free), "multiple_edges": 0,
         "n_shells": n_shells, "area": float(sum(areas)), "volume": _volume(shape) if solids else 0.0,
-        "box_area": float(box_area), "n_seals": len(seals), "seal_area": float(seal_area), "unsupported_area": float(unsupported),
+        "sample_cover": cover, "box_area": float(box_area), "n_seals": len(seals), "seal_area": float(seal_area), "unsupported_area": float(unsupported),
         "why_not_solid": "" if is_solid else (
             f"cell boundary: {n_free} free edge(s), {n_shells} shell(s), {len(solids)} solid(s), "
             f"BRepCheck {'valid' if valid else 'invalid'}"),
@@ -344,7 +372,8 @@ def cell_brep_forked(cpu_budget_s, *args, **kw):
     return _brep.run_forked(lambda: cell_brep(*args, **kw), cpu_budget_s)
 
 
-def seal_faces(items, points, normals, reach, margin, curved_only: bool = True):
+def seal_faces(items, points, normals, reach, margin, curved_only: bool = True, overlap: float | None = None,
+               faces: list | None = None):
     """Planar faces that seal tangent contacts: where two primitives touch instead of crossing (fillets,
     caps), their grown faces leave a slit or cross at random; a wall in the separating plane of
     ``brep.tangent_cuts`` (through the contact, across both surfaces) closes it. It spans the contact
@@ -365,6 +394,10 @@ def seal_faces(items, points, normals, reach, margin, curved_only: bool = True):
         uv = np.c_[(near - o) @ x, (near - o) @ y]
         lo, hi = uv.min(0) - margin, uv.max(0) + margin
         out.append(BRepBuilderAPI_MakeFace(gp_Pln(_brep._ax3(o, w, x)), lo[0], hi[0], lo[1], hi[1]).Face())
+        if overlap is not None and faces is not None:  # the two faces end just past the seal instead of running
+            size = 4 * float(np.linalg.norm(np.ptp(points, 0))) + 4 * margin  # on side by side (near-coincident)
+            faces[a] = _brep._cut_face(faces[a], o + overlap * nrm, nrm, size)
+            faces[b] = _brep._cut_face(faces[b], o - overlap * nrm, -nrm, size)
     return out
 
 
@@ -421,9 +454,10 @@ def leftover_faces(items, points, normals, support_distance, min_cluster: int = 
     return faces, extra
 
 
-def tangent_pairs(items, points, normals, reach, cos_min: float = 0.97):
+def tangent_pairs(items, points, normals, reach, cos_min: float = 0.97, contacts: bool = False):
     """Pairs (a, b) of primitives whose inliers come within ``reach`` with agreeing normals (they touch
-    tangentially: fillets, slot ends, caps)."""
+    tangentially: fillets, slot ends, caps). With ``contacts``: (a, b, ia, ib), ia the indices of a's
+    inliers within ``reach`` of b's and ib their nearest inliers of b."""
     idx = [np.asarray(it["inliers"], np.int64) for it in items]
     trees = [cKDTree(points[i]) for i in idx]
     out = []
@@ -433,8 +467,10 @@ def tangent_pairs(items, points, normals, reach, cos_min: float = 0.97):
             near = np.isfinite(d)
             if near.sum() < 3:
                 continue
-            if np.abs((normals[idx[a][near]] * normals[idx[b][j[near]]]).sum(1)).mean() >= cos_min:
-                out.append((a, b))
+            ia, ib = idx[a][near], idx[b][j[near]]
+            if (normals[ia] * normals[ib]).sum(1).mean() >= cos_min:  # signed: the two sides of a thin wall face
+                # each other with opposite normals; they are no tangent contact
+                out.append((a, b, ia, ib) if contacts else (a, b))
     return out
 
 
