@@ -5,6 +5,7 @@ object is not: background floaters, and the skirt TSDF fusion leaves where depth
 Gaussians overshoot the silhouette. The masks say where the object can be: a point whose projection falls
 outside the (slightly dilated) mask of any view that sees it is not on the object (the visual hull,
 Laurentini 1994). Faces with such a vertex are removed; then only the largest components are kept.
+Optionally the surface under a known support plane (``floor``) is moved onto it.
 """
 
 from __future__ import annotations
@@ -77,10 +78,17 @@ def crop_to_hull(
                                     "least this many views (1 = the visual hull)")] = 1,
     keep_components: Annotated[int, Field(ge=0, description="then keep this many largest connected "
                                           "components; 0 = all")] = 1,
+    floor: Annotated[float | None, Field(description="height (+z, scene units) of the plane the object stands "
+                                         "on, e.g. a turntable: vertices below it are moved onto it, so the "
+                                         "never-seen bottom closes flat there; None = no such plane")] = None,
 ) -> Mesh:
     """Remove the faces of ``mesh`` with a vertex outside the visual hull of ``images``' masks
     (RenderSet.mask, else alpha, >= 0.5, dilated by ``dilate_px``) seen by ``images.cameras``; then keep
-    the ``keep_components`` largest components. The mesh and the cameras must share a frame."""
+    the ``keep_components`` largest components. The mesh and the cameras must share a frame.
+
+    Cameras above a support plane cannot carve what lies under the object: the hull there is a keel below
+    the plane. Given ``floor`` (the plane's height, from the capture rig or the SfM points of the mat),
+    vertices under it are moved up onto it, closing the unseen bottom flat."""
     op = "images.crop_to_hull"
     if images.cameras is None:
         raise InputError(f"{op}: 'images' carries no cameras; give a RenderSet from images.load or sfm.colmap")
@@ -94,6 +102,10 @@ def crop_to_hull(
         raise InputError(f"{op}: every face of the mesh lies outside the masks' visual hull "
                          f"({len(images)} views, dilate_px={dilate_px}); check that mesh and cameras share a frame")
     m = crop_faces(mesh, keep)
+    if floor is not None:
+        V = m.vertices.copy()
+        V[:, 2] = np.maximum(V[:, 2], floor)
+        m = dataclasses.replace(m, vertices=V)
     if keep_components:
         from splatbridge.nodes.extract.components import face_components
 

@@ -252,3 +252,8 @@ def test_colmap_split_lists(cap, tmp_path):
     (root / "train_list.txt").write_text("r_999.png\n")
     with pytest.raises(InputError, match=r"train_list.txt: 1 listed images are not in the model.*r_999"):
         load(path=str(root), split="train")
+    # a keel under the part (inside the hull: no camera sees under the mat) is flattened onto a given floor
+    keel = trimesh.creation.box((20, 20, 6))
+    keel.apply_translation((0, 0, -2))
+    low = crop_to_hull(Mesh(keel.vertices, keel.faces, units="mm"), photos, floor=0.0)
+    assert low.vertices[:, 2].min() == 0.0 and low.vertices[:, 2].max() == 1.0
