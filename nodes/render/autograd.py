@@ -91,9 +91,11 @@ class _Pool:
     renders the same N and size every step, and fresh buffers of that size cost page faults (~0.3 ms for the
     REC array alone). A set is taken in ``forward`` and given back when its backward is done (or at once when
     no gradient is needed), so a set is never shared by two live renders; a render whose graph is dropped
-    without a backward just leaves its set to the garbage collector. Only one size is kept."""
+    without a backward just leaves its set to the garbage collector. Only one size, one set, and sets under
+    MAX_BYTES are kept (a 1 M-Gaussian render's buffers are not held for the life of the process)."""
 
-    MAX = 2
+    MAX = 1
+    MAX_BYTES = 256 * 2**20
 
     def __init__(self):
         self._lock = threading.Lock()
@@ -111,6 +113,9 @@ class _Pool:
 
     def give(self, proj: "_Projected") -> None:
         if proj.mode != "3dgs":
+            return
+        size = sum(t.numel() * t.element_size() for t in vars(proj).values() if isinstance(t, torch.Tensor))
+        if size > self.MAX_BYTES:
             return
         with self._lock:
             for k in [k for k in self._free if k != proj.key]:  # the fit's size changed: drop the old sets
