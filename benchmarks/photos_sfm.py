@@ -13,14 +13,11 @@ is the held-out capture; both are printed. The fitting section of the same resul
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
 import tempfile
 import time
 from pathlib import Path
-
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests" / "support"))
@@ -29,18 +26,6 @@ TUNE_SEED, REPORT_SEED = 1, 0
 FULL = dict(n_views=24, width=320, height=240)
 TINY = dict(n_views=20, width=256, height=192)  # as tests/nodes/test_sfm.py; 12 views or 200x150 do not register
 SFM = dict(camera_model="SIMPLE_RADIAL", max_features=4000, camera_distance=190.0)
-
-
-def umeyama(src, dst):
-    """s, R, t minimising |s R src + t - dst|² (Umeyama 1991)."""
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.eye(3)
-    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / (a ** 2).sum(1).mean()
-    return s, R, mu_d - s * R @ mu_s
 
 
 def run(cfg: dict, seed: int, work: Path) -> dict:
@@ -59,12 +44,8 @@ def run(cfg: dict, seed: int, work: Path) -> dict:
         return {"seed": seed, "views": len(cap.names), "registered": 0, "error": str(exc)[:80],
                 "sfm_s": time.perf_counter() - t0, **cfg}
     t_sfm = time.perf_counter() - t0
-    idx = [cap.names.index(n) for n in out.cameras.names]
-    est, true = out.cameras.c2w, np.linalg.inv(cap.w2c[idx])
-    s, R, t = umeyama(est[:, :3, 3], true[:, :3, 3])
-    pos = np.linalg.norm((s * (R @ est[:, :3, 3].T)).T + t - true[:, :3, 3], axis=1) / cap.scene_size
-    rot = np.array([math.degrees(math.acos(np.clip((np.trace(true[i, :3, :3].T @ R @ est[i, :3, :3]) - 1) / 2, -1, 1)))
-                    for i in range(len(idx))])
+    err = captures.camera_errors(cap, out.cameras.c2w, out.cameras.names)  # Sim(3), as tests/nodes/test_sfm.py
+    rot, pos, s = err.rot_deg, err.pos_rel, err.s
     return {"seed": seed, "views": len(cap.names), "registered": out.info["registered"], **cfg,
             "reproj_px": out.info["mean_reprojection_error_px"], "points": out.info["points"],
             "rot_mean": rot.mean(), "rot_max": rot.max(), "pos_mean": 100 * pos.mean(), "pos_max": 100 * pos.max(),

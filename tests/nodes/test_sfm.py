@@ -1,14 +1,12 @@
 """sfm.colmap on a capture splatbridge did not render (VTK, tests/support/captures.py): registered share, and
-after a Sim(3) alignment (Umeyama, written here) to the true cameras rotation error <= 1 degree and position
+after a Sim(3) alignment (Umeyama, tests/support/captures.py) to the true cameras rotation error <= 1 degree and position
 error <= 1 % of the scene size; normalisation (up, centre, known scale); the too-few-registered error."""
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from support import captures
 
 from splatbridge import InputError, NodeError
 from splatbridge.artifacts import RenderSet
@@ -21,39 +19,13 @@ SIZE = dict(n_views=20, width=256, height=192)
 RADIUS_MM = 190.0  # captures.make_capture default orbit radius (jittered ±5 % per view)
 
 
-def captures():
-    name = "splatbridge_test_captures"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / "support" / "captures.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
-
-def umeyama(src: np.ndarray, dst: np.ndarray):
-    """s, R, t minimising |s R src + t - dst|² (Umeyama 1991)."""
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.eye(3)
-    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / (a ** 2).sum(1).mean()
-    return s, R, mu_d - s * R @ mu_s
-
-
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory):
-    cap = captures().session_capture(tmp_path_factory, **SIZE)
+    cap = captures.session_capture(tmp_path_factory, **SIZE)
     # the NeRF layout: masked photos (object over black) that keep the uncut photo for matching
     photos = load(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
     assert photos.mask is not None and "unmasked_rgb" in photos.extras
     return cap, colmap(photos, camera_distance=RADIUS_MM, max_features=3000)
-
-
-def _idx(cap, names):
-    return [cap.names.index(Path(n).name) for n in names]
 
 
 def test_sfm_matches_true_cameras(solved):
@@ -61,14 +33,10 @@ def test_sfm_matches_true_cameras(solved):
     info = out.info
     assert info["registered"] >= 0.8 * info["total"] and info["total"] == len(cap.names)
     assert 0 < info["mean_reprojection_error_px"] < 1.0
-    idx = _idx(cap, out.cameras.names)
-    est_c2w, true_c2w = out.cameras.c2w, np.linalg.inv(cap.w2c[idx])
-    s, R, t = umeyama(est_c2w[:, :3, 3], true_c2w[:, :3, 3])
-    pos_err = np.linalg.norm((s * (R @ est_c2w[:, :3, 3].T)).T + t - true_c2w[:, :3, 3], axis=1)
-    rot_err = [math.degrees(math.acos(np.clip((np.trace(true_c2w[i, :3, :3].T @ R @ est_c2w[i, :3, :3]) - 1) / 2, -1, 1)))
-               for i in range(len(idx))]
-    assert max(rot_err) <= 1.0, rot_err
-    assert pos_err.max() <= 0.01 * cap.scene_size, (pos_err.max(), cap.scene_size)
+    err = captures.camera_errors(cap, out.cameras.c2w, out.cameras.names)
+    idx, s, R, est_c2w = err.idx, err.s, err.R, out.cameras.c2w
+    assert err.rot_deg.max() <= 1.0, err.rot_deg
+    assert err.pos_rel.max() <= 0.01, (err.pos.max(), cap.scene_size)
     # normalisation: up is the true +z (a rotation about z only), scale from camera_distance
     assert math.degrees(math.acos(min(1.0, R[2, 2]))) < 2.0
     assert abs(s - 1.0) < 0.02  # the true rig's mean distance is RADIUS_MM within its ±5 % jitter's mean
@@ -96,12 +64,10 @@ def test_sfm_points_lie_on_the_scene(solved, tmp_path):
     np.testing.assert_array_equal(back.extras["sfm_points"], out.extras["sfm_points"])
     sp = points(back)
     assert len(sp) > 200 and sp.colors is not None and sp.colors.shape == (len(sp), 3)
-    idx = _idx(cap, out.cameras.names)
-    s, R, t = umeyama(out.cameras.c2w[:, :3, 3], np.linalg.inv(cap.w2c[idx])[:, :3, 3])
-    p = (s * (R @ sp.points.T)).T + t
+    p = captures.camera_errors(cap, out.cameras.c2w, out.cameras.names).to_true(sp.points)
     mesh = trimesh.load(cap.mesh_path)
     d_part = np.abs(trimesh.proximity.signed_distance(mesh, p))
-    d = np.minimum(d_part, np.abs(p[:, 2] - captures().MAT_Z))
+    d = np.minimum(d_part, np.abs(p[:, 2] - captures.MAT_Z))
     assert np.median(d) < 0.5 and np.mean(d < 2.0) > 0.9, (np.median(d), np.mean(d < 2.0))
 
 
