@@ -14,9 +14,10 @@ from test_graphs import GRAPHS, TINY, _run_fresh
 # Quality bounds at TINY size, loose enough for 4-6 views of 48 px and 10-20 fit iterations, tight enough
 # that a black render, an empty or misplaced mesh or a NaN fails. Measured at TINY (2026-12-17):
 # quickstart PSNR 13.2 dB, Chamfer-L1 p2s 0.8 % of the diagonal, 2000 Gaussians from n=2000.
-# textured_asset: the crate's texture lost (grey, as before issue 23) scores 8.7 dB; measured at TINY: start
-# (initial Gaussians vs unlit renders) 29.5 dB, fit (held out vs lit renders, 2 training views) 27.5 dB
-PSNR_FLOOR_DB = {"quickstart": 12.0, "textured_asset": 20.0}  # evaluate.images "psnr"; others: DEFAULT_PSNR_FLOOR_DB
+# textured_asset: the crate's texture lost (grey, as before issue 23) scores 8.7 dB; measured at TINY: score
+# 17.4 dB since mesh.load v3 (the crate's texture has no baseColorFactor: factor 1, not trimesh's 0.4 grey,
+# so the crate is 2.5x brighter than before and every error 2.5x larger; v2 gave 27.5 dB)
+PSNR_FLOOR_DB = {"quickstart": 12.0, "textured_asset": 15.0}  # evaluate.images "psnr"; others: DEFAULT_PSNR_FLOOR_DB
 DEFAULT_PSNR_FLOOR_DB = 10.0  # a black image against these targets scores about 9-10 dB
 CHAMFER_REL_CEILING = {"quickstart": 0.02, "bridge": 0.1, "sdf": 0.1}  # sdf: 30 NeuS steps at 32² give 7.3 %  # evaluate.mesh "chamfer_l1_rel_p2s"
 DEFAULT_CHAMFER_REL_CEILING = 0.05  # of the reference bbox diagonal
