@@ -28,11 +28,17 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "tests" / "support"))
 
 TUNE_SEED, REPORT_SEED = 1, 0
-FULL = dict(views=24, size=200, hull=64, iterations=2000, test_every=8, tsdf=160)
+FULL = dict(views=24, size=200, hull=128, iterations=2000, test_every=8, tsdf=256)
 TINY = dict(views=8, size=48, hull=24, iterations=30, test_every=4, tsdf=48)
+# max_normal_scale + opacity_entropy (issue 20, chosen on seed TUNE_SEED): thin, opaque-or-gone Gaussians, so
+# their centres lie on the surface (3dgs depth) and haze does not become TSDF surface
 FIT = dict(random_background=True, mask_loss=0.1, sh_increase_every=500, densify_from=200, densify_every=200,
-           lr_sh=5e-3)
+           lr_sh=5e-3, max_normal_scale=0.004, opacity_entropy=0.01)
 TSDF_MODE = "3dgs"  # the fit trains 3DGS ellipsoids; surfel-mode depth assumes flat disks
+# extract.tsdf with fill_unseen off (opaque Gaussians no view sees are hull interior, not unseen surface),
+# then images.crop_to_hull (as graphs/photos_to_cad.yaml); FLOOR: the capture's mat plane, z = 0 in its frame
+TSDF_KW = dict(fill_unseen=False, render_scale=1.0)
+FLOOR = 0.0
 TINY_FIT = dict(random_background=True, mask_loss=0.1, densify_from=10, densify_every=10)
 
 
@@ -81,17 +87,19 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     from splatbridge.nodes.extract.tsdf import tsdf
     from splatbridge.nodes.fit import FitConfig, fit_gaussians
     from splatbridge.nodes.gaussians.points import from_masks
+    from splatbridge.nodes.images.hull import crop_to_hull
 
     torch.set_num_threads(1)  # the trainer's advice: torch threads fight the rasteriser's Warp threads
+    c0 = time.process_time()
     t0 = time.perf_counter()
     cap = _capture(workdir / f"capture_{seed}", cfg, seed)
     t_cap = time.perf_counter() - t0
     photos, cams, loader = _photos(cap)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     g0 = from_masks(photos, cams, resolution=cfg["hull"], units="mm")
     res = fit_gaussians(g0, cams, photos, None, FitConfig(iterations=cfg["iterations"], test_every=cfg["test_every"],
                                                           seed=0, **fit_kw))
-    t_fit = time.perf_counter() - t1
+    t_fit, c_fit = time.perf_counter() - t1, time.process_time() - c1
     from splatbridge.artifacts import write_gaussians_ply
 
     write_gaussians_ply(res.gaussians, workdir / f"fitted_{seed}_{cfg['iterations']}.ply")
@@ -100,15 +108,21 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     model = trimesh.load(cap.mesh_path)
     ref = Mesh(model.vertices, model.faces, units="mm")
     t2 = time.perf_counter()
-    surface = tsdf(res.gaussians, cams, resolution=cfg["tsdf"], mode=TSDF_MODE)  # ellipsoids: centre depth
+    surface = tsdf(res.gaussians, cams, resolution=cfg["tsdf"], mode=TSDF_MODE, **TSDF_KW)  # ellipsoids: centre depth
+    carved = crop_to_hull(surface, photos)
     t_tsdf = time.perf_counter() - t2
-    m = evaluate_mesh(surface, ref, n_samples=50_000, quality=False).values
+    raw = evaluate_mesh(surface, ref, n_samples=50_000, quality=False).values
+    m = evaluate_mesh(carved, ref, n_samples=50_000, quality=False).values
+    fl = evaluate_mesh(crop_to_hull(surface, photos, floor=FLOOR), ref, n_samples=50_000, quality=False).values
     test = res.history["test"][-1]
     held = [int(v) for v in res.history["test_views"]]  # every test_every-th view of the loaded order
     return {"seed": seed, "views": cfg["views"], "train": len(res.history["train_views"]), "test": len(held),
             "size": cfg["size"], "init": len(g0), "final": len(res.gaussians), "iterations": cfg["iterations"],
-            "psnr": test["psnr"], "ssim": test["ssim"], "fit_s": t_fit, "capture_s": t_cap, "tsdf_s": t_tsdf,
+            "psnr": test["psnr"], "ssim": test["ssim"], "fit_s": t_fit, "fit_cpu_s": c_fit,
+            "cpu_s": time.process_time() - c0, "capture_s": t_cap, "tsdf_s": t_tsdf,
             "chamfer_rel": m["chamfer_l1_rel"], "chamfer_mm": m["chamfer_l1"], "fscore": m.get("fscore_1pct", float("nan")),
+            "acc_mm": m["accuracy"], "comp_mm": m["completeness"], "raw_rel": raw["chamfer_l1_rel"],
+            "floor_rel": fl["chamfer_l1_rel"], "floor_fscore": fl.get("fscore_1pct", float("nan")),
             "diag_mm": cap.object_diag, "loader": loader}
 
 
@@ -116,20 +130,25 @@ def _section(rows: list[dict], cmd: str) -> str:
     lines = ["<!-- fitting:begin -->", "### Fitting to photos, given cameras (issue 20 items 3-5)", "",
              f"`{cmd}` — capture by pyvista (tests/support/captures.py), not by splatbridge; masked photos "
              "(object over black), every 8th view of the loaded order held out (never trained on); visual-hull init "
-             "(`gaussians.from_masks`), `fit.gaussians` with random background and mask loss, torch threads 1; "
-             "photos → mesh by `extract.tsdf` from the photo cameras, Chamfer-L1 (½(acc+comp), DTU) against the "
-             f"part's model (TSDF depth mode {TSDF_MODE}). The settings were chosen on the 64² test capture "
-             "(tests/data/captures/bracket64, seed 3) and the sphere + box of the unit tests; seed "
-             f"{REPORT_SEED} is a capture they never saw (other textures and camera jitter); seed {TUNE_SEED} is the "
-             "tuning-size capture when run. Times are wall seconds under the shared machine's load. Targets: held-out PSNR ≥ 28 dB within 10 min, Chamfer ≤ 1 % of the diagonal.", "",
+             f"(`gaussians.from_masks`, hull {FULL['hull']}³ at full size), `fit.gaussians` with random background, mask loss, "
+             "max_normal_scale 0.004 and opacity_entropy 0.01, torch threads 1; "
+             f"photos → mesh by `extract.tsdf` from the photo cameras (depth mode {TSDF_MODE}, fill_unseen off), then "
+             "`images.crop_to_hull` (drop faces outside the masks' visual hull, keep the largest component), "
+             "Chamfer-L1 (½(acc+comp), DTU) against the part's model; 'with floor' also moves what lies under "
+             "the capture's mat plane onto it (`floor`, the support plane a turntable rig knows). The fit settings were chosen on the 64² test capture "
+             "(tests/data/captures/bracket64, seed 3) and the sphere + box of the unit tests, the photos → mesh "
+             f"settings (hull 128, fill_unseen off, the crop) on capture seed {TUNE_SEED}; seed {REPORT_SEED} is a "
+             "capture neither saw (other textures and camera jitter). Times are wall seconds under the shared machine's load. Targets: held-out PSNR ≥ 28 dB within 10 min, Chamfer ≤ 1 % of the diagonal.", "",
              "| capture seed | role | loader | views (train/test) | size | Gaussians init → final | steps | held-out PSNR dB | "
-             "SSIM | fit s | Chamfer-L1 mm | Chamfer / diagonal | F@1% |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "SSIM | fit s wall (CPU) | Chamfer, TSDF only | Chamfer-L1 mm (acc / comp) | **Chamfer / diagonal** | F@1% | "
+             f"Chamfer with floor z = {FLOOR:g} | F@1% with floor |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         role = "tuning" if r["seed"] == TUNE_SEED else "held out"
         lines.append(f"| {r['seed']} | {role} | {r['loader']} | {r['train']}/{r['test']} | {r['size']}² | {r['init']} → {r['final']} | "
-                     f"{r['iterations']} | {r['psnr']:.2f} | {r['ssim']:.3f} | {r['fit_s']:.0f} | "
-                     f"{r['chamfer_mm']:.3f} | {100 * r['chamfer_rel']:.2f} % | {r['fscore']:.3f} |")
+                     f"{r['iterations']} | {r['psnr']:.2f} | {r['ssim']:.3f} | {r['fit_s']:.0f} ({r['fit_cpu_s']:.0f} CPU) | {100 * r['raw_rel']:.2f} % | "
+                     f"{r['chamfer_mm']:.3f} ({r['acc_mm']:.2f} / {r['comp_mm']:.2f}) | **{100 * r['chamfer_rel']:.2f} %** | "
+                     f"{r['fscore']:.3f} | {100 * r['floor_rel']:.2f} % | {r['floor_fscore']:.3f} |")
     lines += ["", "<!-- fitting:end -->"]
     return "\n".join(lines) + "\n"
 
@@ -162,7 +181,8 @@ def main() -> int:
             r = fitting(cfg, fit_kw, s, work)
             print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
             rows.append(r)
-    cmd = "python benchmarks/photos.py" + (" --tiny" if args.tiny else "") + (f" --seeds {args.seeds}" if args.seeds else "")
+    cmd = "python benchmarks/photos.py" + (" --tiny" if args.tiny else "") + (f" --seeds {args.seeds}" if args.seeds else "") + \
+        (f" --iterations {args.iterations}" if args.iterations else "")
     write_section(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), _section(rows, cmd))
     return 0
 

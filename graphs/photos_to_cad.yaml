@@ -1,6 +1,6 @@
 name: photos_to_cad
-description: "Photos → CAD (seed §4.1): a capture folder (NeRF-synthetic transforms*.json + RGBA photos, or COLMAP sparse/0 + images/) → cameras (the capture's own, or sfm.colmap with params.cameras=sfm) → visual-hull Gaussians → fit to the masked photos (held-out views never trained on) → TSDF mesh → repair → primitives → B-rep STEP → metrics and HTML report."
-params: {path: tests/data/captures/bracket64/nerf, cameras: photos, background: [0.0, 0.0, 0.0], iterations: 2000, test_every: 8, hull: 64, resolution: 160, rn: 20000}
+description: "Photos → CAD (seed §4.1): a capture folder (NeRF-synthetic transforms*.json + RGBA photos, or COLMAP sparse/0 + images/) → cameras (the capture's own, or sfm.colmap with params.cameras=sfm) → visual-hull Gaussians → fit to the masked photos (held-out views never trained on) → TSDF mesh → crop to the masks' visual hull → repair → primitives → B-rep STEP → metrics and HTML report."
+params: {path: tests/data/captures/bracket64/nerf, cameras: photos, background: [0.0, 0.0, 0.0], iterations: 2000, test_every: 8, hull: 128, resolution: 256, rn: 20000, floor: null}
 nodes:
   photos:     {op: images.load, params: {path: "${params.path}", background: "${params.background}"}}
   sfm:        {op: sfm.colmap, inputs: {images: photos}}
@@ -8,11 +8,13 @@ nodes:
   init:       {op: gaussians.from_masks, inputs: {images: "${params.cameras}", cameras: cameras}, params: {resolution: "${params.hull}"}}
   fitted:     {op: fit.gaussians, inputs: {gaussians: init, cameras: cameras, target: "${params.cameras}"},
                params: {iterations: "${params.iterations}", test_every: "${params.test_every}", background: "${params.background}",
-                        random_background: true, mask_loss: 0.1, sh_increase_every: 500, densify_from: 200, densify_every: 200, lr_sh: 0.005}}
+                        random_background: true, mask_loss: 0.1, sh_increase_every: 500, densify_from: 200, densify_every: 200, lr_sh: 0.005,
+                        max_normal_scale: 0.004, opacity_entropy: 0.01}}
   pred:       {op: render.gaussians, inputs: {gaussians: fitted, cameras: cameras}, params: {background: "${params.background}"}}
   images:     {op: evaluate.images, inputs: {pred: pred, target: "${params.cameras}"}, params: {test_every: "${params.test_every}"}}
-  surface:    {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}", mode: 3dgs}}
-  cleaned:    {op: repair.remove_small_components, inputs: {mesh: surface}}
+  surface:    {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}", mode: 3dgs, fill_unseen: false, render_scale: 1.0}}
+  carved:     {op: images.crop_to_hull, inputs: {mesh: surface, images: "${params.cameras}"}, params: {floor: "${params.floor}"}}
+  cleaned:    {op: repair.remove_small_components, inputs: {mesh: carved}}
   repaired:   {op: repair.watertight, inputs: {mesh: cleaned}}
   rsamples:   {op: reverse.mesh_samples, inputs: {mesh: repaired}, params: {n: "${params.rn}"}}
   primitives: {op: reverse.primitives, inputs: {samples: rsamples}, params: {min_points: 0.002}}
