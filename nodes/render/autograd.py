@@ -312,6 +312,7 @@ class _RasterizeFn(torch.autograd.Function):
         workers = min(workers, len(chunks))
         _run_dynamic(run, chunks, workers, "composite")
         ctx.settings = settings
+        ctx.set_materialize_grads(False)  # an unused output's cotangent arrives as None, not a zero tensor
         ctx.bg = bg
         ctx.occl = (occl, bgp, md)
         ctx.chunks, ctx.workers = chunks, workers
@@ -348,6 +349,7 @@ class _RasterizeFn(torch.autograd.Function):
         z = _zeros
         v_rgb = z(P, 3, dtype=f) if v_rgb is None else v_rgb.to(f).reshape(P, 3).contiguous()
         v_alpha = z(P, dtype=f) if v_alpha is None else v_alpha.to(f).reshape(P).contiguous()
+        has_depth = int(v_depth is not None)  # grads are not materialised: None = no cotangent
         v_depth = z(P, dtype=f) if v_depth is None else v_depth.to(f).reshape(P).contiguous()
         nt = ctx.workers  # one gradient buffer per worker (Warp CPU atomics are plain adds)
         tiles_x = -(-width // K.TILE)
@@ -371,7 +373,7 @@ class _RasterizeFn(torch.autograd.Function):
                    for k, dims in (("mean2d", (2,)), ("conic", (3,)), ("opacity", ()), ("colors", (3,)), ("depth", ()))}
             shared = [_wp(starts), _wp(ids), proj.view(proj.rec), ctx.bg, occl, _wp(bgp, wp.vec3),
                       _wp(md), _wp(out_depth), _wp(T_final), _wp(last),
-                      _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth)]
+                      _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth), has_depth]
             shared += [buffers.scratch.get(name, (P,))[1] for name in ("run_T", "run_S", "g_z")]
             shared.append(buffers.scratch.get("row_last", (len(starts) * K.TILE,), torch.int32)[1])
             comp_bw = K.composite_backward

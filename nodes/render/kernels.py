@@ -687,7 +687,7 @@ def composite_backward(
     background: wp.vec3, occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
     out_depth: wp.array(dtype=float), out_T: wp.array(dtype=float),
     out_last: wp.array(dtype=int), v_rgb: wp.array(dtype=wp.vec3), v_alpha: wp.array(dtype=float),
-    v_depth: wp.array(dtype=float), run_T: wp.array(dtype=float), run_S: wp.array(dtype=float),
+    v_depth: wp.array(dtype=float), has_depth: int, run_T: wp.array(dtype=float), run_S: wp.array(dtype=float),
     g_z: wp.array(dtype=float), row_last: wp.array(dtype=int),
     adj_mean2d: wp.array(dtype=wp.vec2), adj_conic: wp.array(dtype=wp.vec3), adj_opacity: wp.array(dtype=float),
     adj_colors: wp.array(dtype=wp.vec3), adj_depth: wp.array(dtype=float),
@@ -769,13 +769,16 @@ def composite_backward(
                 T = run_T[p] / one_minus
                 w = alpha * T
                 gc = v_rgb[p]
-                f = wp.dot(gc, col) + g_z[p] * z
+                f = wp.dot(gc, col)
+                if has_depth != 0:  # 0: no depth cotangent (a loss on rgb / alpha only), g_z = 0 everywhere
+                    f = f + g_z[p] * z
                 S = run_S[p]
                 v_a = T * f - S / one_minus
                 run_S[p] = S + w * f
                 run_T[p] = T
                 a_c += w * gc
-                a_z += w * g_z[p]
+                if has_depth != 0:
+                    a_z += w * g_z[p]
                 if o * G < ALPHA_MAX:
                     a_o += v_a * G
                     v_m = -0.5 * alpha * v_a

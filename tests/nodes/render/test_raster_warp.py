@@ -316,3 +316,22 @@ def test_skipped_outputs_and_reused_buffers_change_no_byte():
     assert (o_full["radii"] > 0).any() and (o_full["alpha"] > 0.5).any()
     for a, b in zip(first, again):
         assert torch.equal(a, b)
+
+
+def test_loss_without_depth_takes_the_no_depth_backward_with_equal_gradients():
+    # an unused output's cotangent arrives as None (grads not materialised); without a depth cotangent the
+    # backward skips the depth terms, which must equal the full backward with a zero depth cotangent
+    s = _scene(3, seed=8, n=600)
+    w2c, K = _cameras()[2]
+    grads = []
+    for with_depth in (False, True):
+        params = [s[k].clone().requires_grad_(True) for k in ARGS]
+        o = rasterize(*params, w2c, K, W, H)
+        loss = (o["rgb"] * torch.linspace(0.0, 1.0, 3)).square().sum() + o["alpha"].sum()
+        if with_depth:
+            loss = loss + 0.0 * o["depth"].sum()
+        loss.backward()
+        grads.append([p.grad for p in params])
+    assert any(g.abs().sum() > 0 for g in grads[0])
+    for a, b in zip(*grads):
+        assert torch.equal(a, b)
