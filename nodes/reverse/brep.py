@@ -248,7 +248,8 @@ CELL_MAX_UNSUPPORTED = 0.25  # a cell solid with more of its area away from the 
 # the tuning half of benchmarks/reverse.py: the faces pinched at near-tangent contacts (BRepCheck: intersecting
 # wires) depend on both
 CELL_MIN_COVER = 0.9  # ... or when its surface lies near fewer of the samples than this share
-CELL_TRIES = ((1.0, None), (0.1, None), (3.0, None), (10.0, None), (10.0, 0.3))  # (fuzzy / tolerance, tangent growth)
+# (3x, 10x and a growth of 0.3 were tried there too and gave no further trusted solid)
+CELL_TRIES = ((1.0, None), (0.1, None))  # (fuzzy / tolerance, tangent growth)
 
 
 _FUSE_CPU = threading.local()  # .spent: CPU seconds of this thread's budgeted (forked) fuses so far
@@ -642,7 +643,7 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     return shape, info
 
 
-@node("reverse.brep", version="3", requires=("build123d",))
+@node("reverse.brep", version="4", requires=("build123d",))
 def brep(
     primitives: Primitives,
     samples: SurfaceSamples,
