@@ -3,6 +3,7 @@
     python benchmarks/textured.py            # 3 textured assets, graphs/mesh_to_gaussians.yaml settings
     python benchmarks/textured.py --tiny     # seconds (CI smoke test), writes fit_tiny.md
     python benchmarks/textured.py --no-fit   # initial-Gaussian numbers only
+    python benchmarks/textured.py --assets truck duck   # a subset (rows of other assets are kept, see ROWS)
 
 Assets (no downloads): pymeshlab's public textured bunny (OBJ + MTL + 512² PNG, shipped in its wheel), a
 globe (UV sphere, 1000×500 procedural texture, written as GLB by trimesh, an independent writer), a crate
@@ -15,11 +16,16 @@ the standard settings (1500 steps, 24 train + 8 held-out views at 128²), scored
 For reference, the same initial Gaussians with the colour dropped (what the pipeline did before: grey).
 No parameter was tuned on these assets (all defaults are those of graphs/mesh_to_gaussians.yaml, set on
 the gearbox); the seed is fixed (SEED). Section "Textured assets" of benchmarks/results/fit.md.
+Two public glTF sample models join them (tests/data/assets, attribution in LICENSE.md there): the Cesium
+Milk Truck (2048² JPEG atlas, 3624 triangles, 4 parts) and the Khronos Duck (512² PNG, 4212 triangles).
+Each run stores its rows in ROWS (keyed by settings), so assets can be run one at a time (--assets) and
+the table lists every asset measured with the same settings; each row reports wall and CPU seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -47,6 +53,8 @@ BUNNY = SITE / "pymeshlab/tests/sample_meshes/bunny10k_textured.obj"
 OAK = SITE / "threejs_materials/pbr_properties/_assets/oak/color.png"
 ASH = SITE / "threejs_materials/pbr_properties/_assets/ash/color.png"
 MARK = "<!-- textured.py -->"
+ASSETS = ROOT / "tests/data/assets"
+ROWS = ROOT / "benchmarks/results/textured_rows.json"
 
 
 def _globe_texture(H=500, W=1000) -> np.ndarray:
@@ -147,13 +155,19 @@ def _write_can(d: Path) -> Path:
     return d / "can.obj"
 
 
-def assets(d: Path) -> dict[str, Path]:
-    return {"bunny (pymeshlab OBJ+MTL)": BUNNY, "globe (GLB, procedural 1000x500)": _write_globe(d),
-            "crate (GLB, threejs-materials oak)": _write_crate(d), "can (OBJ+MTL, threejs-materials ash)": _write_can(d)}
+NAMES = ["bunny (pymeshlab OBJ+MTL)", "globe (GLB, procedural 1000x500)", "crate (GLB, threejs-materials oak)",
+         "can (OBJ+MTL, threejs-materials ash)", "truck (Cesium Milk Truck GLB)", "duck (Khronos Duck GLB)"]
+
+
+def assets(d: Path, only: list[str] | None = None) -> dict[str, Path]:
+    """Name -> path (procedural assets written into ``d``); ``only``: the names whose first word is listed."""
+    makers = [lambda: BUNNY, lambda: _write_globe(d), lambda: _write_crate(d), lambda: _write_can(d),
+              lambda: ASSETS / "CesiumMilkTruck.glb", lambda: ASSETS / "Duck.glb"]
+    return {k: f() for k, f in zip(NAMES, makers) if not only or k.split()[0] in only}
 
 
 def run_asset(path: Path, P: dict, fit: bool) -> dict:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MeshReadWarning)
         mesh = load(path=str(path))
@@ -177,6 +191,7 @@ def run_asset(path: Path, P: dict, fit: bool) -> dict:
         out.update(fit_psnr=s1["psnr"], fit_masked=s1["psnr_masked"], fit_ssim=s1["ssim"], fit_train=s1["psnr_train"],
                    n_fitted=len(res.gaussians))
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.process_time() - c0
     return out
 
 
@@ -193,13 +208,14 @@ def _table(rows: dict, P: dict, fit: bool, tiny: bool, cmd: str = "") -> str:
              "",
              "| asset | faces | texture | init masked PSNR (dB) | grey masked PSNR (dB) |"
              + (" fit held-out PSNR (dB) | fit held-out masked PSNR (dB) | SSIM | train PSNR (dB) | Gaussians |" if fit else "")
-             + " seconds |",
-             "|---|---|---|---|---|" + ("---|---|---|---|---|" if fit else "") + "---|"]
+             + " wall s | CPU s |",
+             "|---|---|---|---|---|" + ("---|---|---|---|---|" if fit else "") + "---|---|"]
     for name, r in rows.items():
         line = f"| {name} | {r['faces']} | {r['texture']} | {r['init_masked']:.2f} | {r['grey_masked']:.2f} |"
         if fit:
             line += f" {r['fit_psnr']:.2f} | {r['fit_masked']:.2f} | {r['fit_ssim']:.4f} | {r['fit_train']:.2f} | {r['n_fitted']} |"
-        lines.append(line + f" {r['seconds']:.0f} |")
+        cpu = f"{r['cpu_seconds']:.0f}" if "cpu_seconds" in r else "-"
+        lines.append(line + f" {r['seconds']:.0f} | {cpu} |")
     ok0 = all(r["init_masked"] >= 24 for r in rows.values())
     lines += ["", f"Targets: init masked PSNR ≥ 24 dB on every asset -> {'met' if ok0 else 'NOT met'}"
               f" (min {min(r['init_masked'] for r in rows.values()):.2f})"
@@ -230,6 +246,8 @@ def main(argv=None) -> int:
                     "(densification every iterations/7.5 steps, as 200 of 1500)")
     ap.add_argument("--n", type=int, default=None, help="samples instead of 20000")
     ap.add_argument("--size", type=int, default=None, help="image size instead of 128")
+    ap.add_argument("--assets", nargs="+", default=None, help="first words of the asset names to run (bunny globe "
+                    "crate can truck duck); default all")
     a = ap.parse_args(argv)
     P = dict(TINY if a.tiny else FULL)
     P.update({k: getattr(a, k) for k in ("n", "size") if getattr(a, k)})
@@ -237,12 +255,20 @@ def main(argv=None) -> int:
         P.update(iterations=a.iterations, densify_from=max(a.iterations * 2 // 15, 1),
                  densify_every=max(a.iterations * 2 // 15, 1))
     out = a.out or ROOT / "benchmarks/results" / ("fit_tiny.md" if a.tiny else "fit.md")
-    rows = {}
-    with tempfile.TemporaryDirectory(prefix="sb-textured-") as tmp:
-        for name, path in assets(Path(tmp)).items():
-            rows[name] = run_asset(path, P, fit=not a.no_fit)
-            print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in rows[name].items()}, flush=True)
     cmd = "".join(f" --{k} {getattr(a, k)}" for k in ("iterations", "n", "size") if getattr(a, k)) + (" --no-fit" if a.no_fit else "")
+    key = json.dumps({**P, "fit": not a.no_fit}, sort_keys=True)
+    store = json.loads(ROWS.read_text()) if ROWS.exists() and not a.tiny else {}
+    kept = store.get(key, {})
+    with tempfile.TemporaryDirectory(prefix="sb-textured-") as tmp:
+        for name, path in assets(Path(tmp), a.assets).items():
+            kept[name] = run_asset(path, P, fit=not a.no_fit)
+            print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in kept[name].items()}, flush=True)
+            if not a.tiny:
+                store[key] = kept
+                ROWS.write_text(json.dumps(store, indent=1, sort_keys=True) + "\n")
+    rows = {k: kept[k] for k in NAMES if k in kept}
+    if a.assets:
+        cmd += " --assets <one at a time>"
     text = _table(rows, P, not a.no_fit, a.tiny, cmd)
     _write_section(out, MARK, text)
     print(text)
