@@ -260,7 +260,8 @@ def main(argv=None) -> int:
     store = json.loads(ROWS.read_text()) if ROWS.exists() and not a.tiny else {}
     kept = store.get(key, {})
     with tempfile.TemporaryDirectory(prefix="sb-textured-") as tmp:
-        for name, path in assets(Path(tmp), a.assets).items():
+        only = a.assets or (["bunny", "globe", "crate", "can"] if a.tiny else None)  # --tiny: suite time as before
+        for name, path in assets(Path(tmp), only).items():
             kept[name] = run_asset(path, P, fit=not a.no_fit)
             print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in kept[name].items()}, flush=True)
             if not a.tiny:
