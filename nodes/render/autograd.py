@@ -145,7 +145,25 @@ def _zeroed(proj, name: str, shape: tuple) -> torch.Tensor:
     return t
 
 
+_CAMS: dict[tuple, list] = {}  # a fit's few cameras: their Warp parameters are made once, not every step
+_CAMS_MAX = 256
+
+
 def _camera_params(w2c: torch.Tensor, intrinsics: torch.Tensor, width, height, degree, near):
+    """Warp launch parameters of one camera (the list is shared between calls: read it, do not change it)."""
+    w_c, k_c = w2c.detach().cpu(), intrinsics.detach().cpu()
+    key = (w_c.dtype, w_c.numpy().tobytes(), k_c.dtype, k_c.numpy().tobytes(), int(width), int(height),
+           int(degree), float(near))
+    hit = _CAMS.get(key)
+    if hit is None:
+        hit = _camera_params_uncached(w_c, k_c, width, height, degree, near)
+        if len(_CAMS) >= _CAMS_MAX:
+            _CAMS.clear()
+        _CAMS[key] = hit
+    return hit
+
+
+def _camera_params_uncached(w2c: torch.Tensor, intrinsics: torch.Tensor, width, height, degree, near):
     w = w2c.detach().to(torch.float64).cpu()
     R, t = w[:3, :3], w[:3, 3]
     centre = -R.T @ t
