@@ -88,6 +88,7 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     from splatbridge.nodes.fit import FitConfig, fit_gaussians
     from splatbridge.nodes.gaussians.points import from_masks
     from splatbridge.nodes.images.hull import crop_to_hull
+    from splatbridge.nodes.repair.cleanup import remove_small_components
 
     torch.set_num_threads(1)  # the trainer's advice: torch threads fight the rasteriser's Warp threads
     c0 = time.process_time()
@@ -109,11 +110,11 @@ def fitting(cfg: dict, fit_kw: dict, seed: int, workdir: Path) -> dict:
     ref = Mesh(model.vertices, model.faces, units="mm")
     t2 = time.perf_counter()
     surface = tsdf(res.gaussians, cams, resolution=cfg["tsdf"], mode=TSDF_MODE, **TSDF_KW)  # ellipsoids: centre depth
-    carved = crop_to_hull(surface, photos)
+    carved = remove_small_components(crop_to_hull(surface, photos), min_area_fraction=0.01)  # as the graph
     t_tsdf = time.perf_counter() - t2
     raw = evaluate_mesh(surface, ref, n_samples=50_000, quality=False).values
     m = evaluate_mesh(carved, ref, n_samples=50_000, quality=False).values
-    fl = evaluate_mesh(crop_to_hull(surface, photos, floor=FLOOR), ref, n_samples=50_000, quality=False).values
+    fl = evaluate_mesh(remove_small_components(crop_to_hull(surface, photos, floor=FLOOR), min_area_fraction=0.01), ref, n_samples=50_000, quality=False).values
     test = res.history["test"][-1]
     held = [int(v) for v in res.history["test_views"]]  # every test_every-th view of the loaded order
     return {"seed": seed, "views": cfg["views"], "train": len(res.history["train_views"]), "test": len(held),
@@ -133,7 +134,8 @@ def _section(rows: list[dict], cmd: str) -> str:
              f"(`gaussians.from_masks`, hull {FULL['hull']}³ at full size), `fit.gaussians` with random background, mask loss, "
              "max_normal_scale 0.004 and opacity_entropy 0.01, torch threads 1; "
              f"photos → mesh by `extract.tsdf` from the photo cameras (depth mode {TSDF_MODE}, fill_unseen off), then "
-             "`images.crop_to_hull` (drop faces outside the masks' visual hull, keep the largest component), "
+             "`images.crop_to_hull` (drop faces outside the masks' visual hull) and `repair.remove_small_components` "
+             "(components under 1 % of the area), as graphs/photos_to_cad.yaml; "
              "Chamfer-L1 (½(acc+comp), DTU) against the part's model; 'with floor' also moves what lies under "
              "the capture's mat plane onto it (`floor`, the support plane a turntable rig knows). The fit settings were chosen on the 64² test capture "
              "(tests/data/captures/bracket64, seed 3) and the sphere + box of the unit tests, the photos → mesh "

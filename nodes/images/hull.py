@@ -4,7 +4,8 @@ A surface extracted from Gaussians fitted to photos (``extract.tsdf``) carries e
 object is not: background floaters, and the skirt TSDF fusion leaves where depth maps of semi-transparent
 Gaussians overshoot the silhouette. The masks say where the object can be: a point whose projection falls
 outside the (slightly dilated) mask of any view that sees it is not on the object (the visual hull,
-Laurentini 1994). Faces with such a vertex are removed; then only the largest components are kept.
+Laurentini 1994). Faces with such a vertex are removed; optionally only the largest components are kept
+(off by default: a well-fitted surface can split into large pieces, and keeping one loses real surface).
 Optionally the surface under a known support plane (``floor``) is moved onto it.
 """
 
@@ -67,7 +68,7 @@ def crop_faces(mesh: Mesh, keep: np.ndarray) -> Mesh:
     return dataclasses.replace(mesh, vertices=mesh.vertices[used], faces=remap[F], **per_vertex, **per_face)
 
 
-@node("images.crop_to_hull", version="1")
+@node("images.crop_to_hull", version="2")
 def crop_to_hull(
     mesh: Mesh,
     images: RenderSet,
@@ -77,7 +78,7 @@ def crop_to_hull(
     min_views: Annotated[int, Field(ge=1, description="a vertex goes when it falls outside the mask in at "
                                     "least this many views (1 = the visual hull)")] = 1,
     keep_components: Annotated[int, Field(ge=0, description="then keep this many largest connected "
-                                          "components; 0 = all")] = 1,
+                                          "components; 0 = all (photos_to_cad drops small ones by area next)")] = 0,
     floor: Annotated[float | None, Field(description="height (+z, scene units) of the plane the object stands "
                                          "on, e.g. a turntable: vertices below it are moved onto it, so the "
                                          "never-seen bottom closes flat there; None = no such plane")] = None,

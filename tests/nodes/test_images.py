@@ -212,7 +212,8 @@ def test_cameras_load_reads_binary_and_names_damage(cap, tmp_path):
 def test_crop_to_hull_drops_surface_outside_the_masks(cap):
     """images.crop_to_hull on the capture's own masks: the true part (model.ply) survives whole, a floater box
     beside it (outside every mask that sees it) goes, and so does a box that is outside the hull in only some
-    views; the result is its largest component. Independent truth: the VTK masks of the part."""
+    views; a small piece inside the hull stays unless only the largest component is kept. Independent truth:
+    the VTK masks of the part."""
     import trimesh
 
     from splatbridge.artifacts import Mesh
@@ -225,10 +226,16 @@ def test_crop_to_hull_drops_surface_outside_the_masks(cap):
     floater.apply_translation((0, 0, 70))  # above the 40 mm part: outside the part's silhouettes
     skirt = trimesh.creation.box((4, 4, 4))
     skirt.apply_translation((40, 0, 2))  # on the mat beside the part
+    inner = trimesh.creation.box((2, 2, 2))
+    inner.apply_translation((-20, 0, 8))  # inside the base: inside every silhouette
     both = trimesh.util.concatenate([part, floater, skirt])
     mesh = Mesh(both.vertices, both.faces, units="mm")
     out = crop_to_hull(mesh, photos)
     assert len(out.faces) == len(part.faces)
+    with_inner = trimesh.util.concatenate([part, floater, inner])
+    mesh2 = Mesh(with_inner.vertices, with_inner.faces, units="mm")
+    assert len(crop_to_hull(mesh2, photos).faces) == len(part.faces) + len(inner.faces)
+    assert len(crop_to_hull(mesh2, photos, keep_components=1).faces) == len(part.faces)
     np.testing.assert_allclose(np.sort(out.vertices, axis=0), np.sort(part.vertices, axis=0))
     kept = crop_to_hull(mesh, photos, keep_components=0, min_views=len(photos) + 1)  # nothing is outside that often
     assert len(kept.faces) == len(both.faces)
