@@ -202,7 +202,8 @@ def project(
     rv[14] = n[1]
     rv[15] = n[2]
     rec[i] = rv
-    counts[i] = _count_tiles(mu, q, thr, (width + TILE - 1) // TILE, (height + TILE - 1) // TILE, width, height)
+    counts[i] = _count_tiles_box(mu, q, thr, _tile_box_e(mu, ex, ey, (width + TILE - 1) // TILE,
+                                                         (height + TILE - 1) // TILE), width, height)
 
 
 @wp.kernel
@@ -384,9 +385,24 @@ def _tile_hit(mu: wp.vec2, q: wp.vec3, thr: float, tx: int, ty: int, width: int,
 
 
 @wp.func
+def _tile_box_e(mu: wp.vec2, ex: float, ey: float, tiles_x: int, tiles_y: int) -> wp.vec4i:
+    """``_tile_box`` with the ellipse half extents given (the REC record's, the same floats)."""
+    tx0 = wp.max(int(wp.floor((mu[0] - ex - 0.5) / float(TILE))), 0)
+    tx1 = wp.min(int(wp.floor((mu[0] + ex - 0.5) / float(TILE))) + 1, tiles_x)
+    ty0 = wp.max(int(wp.floor((mu[1] - ey - 0.5) / float(TILE))), 0)
+    ty1 = wp.min(int(wp.floor((mu[1] + ey - 0.5) / float(TILE))) + 1, tiles_y)
+    return wp.vec4i(tx0, tx1, ty0, ty1)
+
+
+@wp.func
 def _count_tiles(mu: wp.vec2, q: wp.vec3, thr: float, tiles_x: int, tiles_y: int, width: int, height: int) -> int:
     """Number of tiles whose pixel-centre rectangle meets the ellipse dᵀ Q d <= thr."""
-    box = _tile_box(mu, q, thr, tiles_x, tiles_y)
+    return _count_tiles_box(mu, q, thr, _tile_box(mu, q, thr, tiles_x, tiles_y), width, height)
+
+
+@wp.func
+def _count_tiles_box(mu: wp.vec2, q: wp.vec3, thr: float, box: wp.vec4i, width: int, height: int) -> int:
+    """``_count_tiles`` over a given tile box."""
     n = int(0)
     for ty in range(box[2], box[3]):
         for tx in range(box[0], box[1]):
