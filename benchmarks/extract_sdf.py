@@ -180,14 +180,19 @@ def main(argv=None):
     print(table)
     ok = all(r["curve"] and min(c["chamfer_rel"] for c in r["curve"]) <= TARGET_REL for r in rows)
     print(f"every part reaches Chamfer-L1 <= {100 * TARGET_REL} % of the diagonal within the budget: {ok}")
-    if a.tiny or a.no_write or (a.steps is not None and a.from_json is None):
+    if a.tiny or a.no_write or a.parts is not None:
         return 0
-    body = (f"{MARKER}\n\n`python benchmarks/extract_sdf.py` — parts `generate_part({SEED_PARTS}, i)` for i in {PARTS} "
-            f"(never used while developing fit.sdf, which was tuned on an analytic sphere only); {VIEWS} views of "
-            f"{SIZE}² (render.mesh: rgb, alpha, depth); fit.sdf defaults, seed {SEED}, 2 threads, at most {steps_text(kw)} "
-            f"and {BUDGET_S // 60} min of training; Chamfer-L1 (DTU ½(acc+comp)) from {N_METRIC} samples a side, "
-            f"seed {SEED}, s2s = sample to sample, p2s = sample to triangles. Load average at start {load0:.1f} on 2 "
-            f"cores (shared machine: seconds are inflated by the load).\n\n" + table +
+    budget = (f"{a.cpu_budget:.0f} s of training CPU time (process_time, both threads; checked at each curve point)"
+              if a.cpu_budget else f"{BUDGET_S // 60} min of training (wall)")
+    body = (f"{MARKER}\n\n`python benchmarks/extract_sdf.py{' ' + ' '.join(argv_text(a))}` — parts "
+            f"`generate_part({SEED_PARTS}, i)` for i in {parts} (never used while developing fit.sdf, which was tuned "
+            f"on an analytic sphere only); {VIEWS} views of {SIZE}² (render.mesh: rgb, alpha, depth); fit.sdf "
+            f"defaults{' + ' + a.cfg if a.cfg else ''}, seed {SEED}, 2 threads, `OMP_WAIT_POLICY=PASSIVE`, "
+            f"{kw['steps']} steps (the learning-rate schedule's length), stopped at {budget}; Chamfer-L1 (DTU "
+            f"½(acc+comp)) from {N_METRIC} samples a side, seed {SEED}, s2s = sample to sample, p2s = sample to "
+            f"triangles; each curve point extracts the 256³ Volume (extraction and scoring not counted). Load "
+            f"average at start {load0:.1f} on 2 cores (shared machine: wall seconds are inflated by the load; "
+            f"CPU seconds are close to what an idle 2-core machine gives).\n\n" + table +
             f"\n\nTarget: Chamfer-L1 <= {100 * TARGET_REL} % of the diagonal within 15 min: {'met' if ok else 'not met'}.\n")
     text = RESULTS.read_text() if RESULTS.exists() else ""
     head, _, rest = text.partition(MARKER)
@@ -196,8 +201,17 @@ def main(argv=None):
     return 0
 
 
-def steps_text(kw):
-    return f"{kw['steps']} steps"
+def argv_text(a):
+    out = []
+    if a.steps:
+        out.append(f"--steps {a.steps}")
+    if a.cpu_budget:
+        out.append(f"--cpu-budget {a.cpu_budget:.0f}")
+    if a.every:
+        out.append(f"--every {a.every}")
+    if a.cfg:
+        out.append(f"--cfg '{a.cfg}'")
+    return out
 
 
 if __name__ == "__main__":

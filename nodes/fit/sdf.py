@@ -13,7 +13,7 @@ from splatbridge.artifacts import Cameras, Gaussians, RenderSet, Volume
 from .sdf_trainer import SdfConfig, SdfResult, fit_sdf  # noqa: F401
 
 
-@node("fit.sdf", version="2", params=SdfConfig, requires=("torch", "warp-lang", "scipy"))
+@node("fit.sdf", version="3", params=SdfConfig, requires=("torch", "warp-lang", "scipy"))
 def sdf(target: RenderSet, cameras: Cameras | None = None, gaussians: Gaussians | None = None, **params) -> Volume:
     """Fit a neural SDF to multi-view renders by NeuS volume rendering (logistic density of the SDF,
     unbiased weights), with an Eikonal loss, a multiresolution hash grid + small MLP and occupancy-grid

@@ -52,6 +52,7 @@ class SdfConfig(BaseModel):
     rgb_weight: Annotated[float, Field(ge=0, description="L1 colour loss weight")] = 1.0
     mask_weight: Annotated[float, Field(ge=0, description="BCE of accumulated opacity vs target alpha; used only when alpha is informative (some pixels < 1)")] = 0.1
     depth_weight: Annotated[float, Field(ge=0, description="L1 of expected vs target depth (u units); used only when the RenderSet has depth")] = 1.0
+    surface_weight: Annotated[float, Field(ge=0, description="L1 of the SDF at surface points back-projected from the target depth (alpha > 0.5), `rays` of them a step; used only when the RenderSet has depth")] = 1.0
     eikonal_weight: Annotated[float, Field(ge=0, description="weight of mean (|grad sdf| - 1)^2")] = 0.1
     init: Annotated[Literal["sphere", "gaussians"], Field(description="sphere: analytic sphere; gaussians: pre-fit to an SDF of the Gaussians' opacity field (needs the gaussians input)")] = "sphere"
     sphere_radius: Annotated[float, Field(gt=0, lt=1, description="initial sphere radius, u units")] = 0.5
@@ -223,6 +224,11 @@ class _Fitter:
         self.alpha = torch.from_numpy(np.ascontiguousarray(mask.reshape(-1), np.float32))
         self.depth = (torch.from_numpy(np.ascontiguousarray(target.depth.reshape(-1), np.float32)) / self.half
                       if target.depth is not None else None)
+        self.surf = None  # surface points (u) back-projected from the target depth
+        if self.use_depth or (target.depth is not None and cfg.surface_weight > 0):
+            sel = (self.alpha > MASK_ALPHA) & (self.depth > 0)
+            if bool(sel.any()):
+                self.surf = self.o[sel] + self.d[sel] * (self.depth[sel] / self.cos[sel])[:, None]
         self.hull = _visual_hull(target, cams, self.centre, self.half, cfg.occupancy_resolution, self.mask_informative)
         self.occ = self.hull.clone()
         self.sdf_net = SdfNetwork(n_levels=cfg.n_levels, log2_table=cfg.log2_table,
@@ -341,6 +347,12 @@ class _Fitter:
             l_mask = -(m * torch.log(a) + (1 - m) * torch.log(1 - a)).mean()
             loss = loss + cfg.mask_weight * l_mask
             stats["mask_bce"] = float(l_mask.detach())
+        if cfg.surface_weight > 0 and self.surf is not None:
+            sp = self.surf[torch.randint(0, len(self.surf), (cfg.rays,), generator=self.gen)]
+            s_surf, g_surf, _ = self.sdf_net(sp)
+            l_surf = s_surf.abs().mean()
+            loss = loss + cfg.surface_weight * l_surf + cfg.eikonal_weight * ((g_surf.norm(dim=1) - 1) ** 2).mean()
+            stats["surface_l1"] = float(l_surf.detach())
         if self.use_depth and len(pts):
             depth_t = segment_sum(w * t, rid, R) / acc.clamp_min(1e-4)
             sel = (self.alpha[ids] > MASK_ALPHA) & (self.depth[ids] > 0)

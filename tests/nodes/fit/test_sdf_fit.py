@@ -33,7 +33,8 @@ def sphere_views():
 def test_sphere_radius_error_below_half_percent(sphere_views):
     _, cams, target = sphere_views
     # 1 thread: results depend on the thread count, and one thread costs the least CPU on a shared machine.
-    # Measured (fit.sdf v2, seeds 0 / 1 / 2): mesh mean radius +0.02 / +0.14 / +0.16 %, spread (std) 1.2-1.3 %.
+    # Measured (fit.sdf v3, seeds 0 / 1): mesh mean radius -0.11 / -0.09 %, spread (std) 0.41 / 0.45 %
+    # (v2, no surface loss: +0.02 / +0.14 %, std 1.2 %; v1, band too wide for max_samples: +1.9 %, std 3.2 %).
     vol = fit_sdf_node(target, cams, steps=200, seed=0, **dict(TINY, threads=1))
     assert vol.quantity == "sdf" and vol.values.shape == (64, 64, 64)
     m = marching_cubes(vol, keep_components=1)
@@ -41,7 +42,7 @@ def test_sphere_radius_error_below_half_percent(sphere_views):
     r = np.linalg.norm(m.vertices, axis=1)  # the icosphere is centred at the origin
     # icosphere level 5: its vertices at R, face centres at R(1 - 1.2e-4); reference radius R
     assert abs(r.mean() - RADIUS) / RADIUS < 0.005
-    assert r.std() / RADIUS < 0.02
+    assert r.std() / RADIUS < 0.01
     # the SDF is a distance: |grad| ~ 1 near the surface (finite differences of the output grid)
     gx, gy, gz = np.gradient(vol.values, vol.voxel_size)
     near = np.abs(vol.values) < 2 * vol.voxel_size
