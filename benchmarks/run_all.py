@@ -13,7 +13,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BENCHES = ["engine", "cad", "sampling", "raster", "gsplat_cpu", "mesh_render", "modes", "fit", "fit_step", "extract", "extract_defaults",
-           "extract_methods", "extract_delaunay_memory", "extract_coverage", "extract_sdf", "repair", "reverse",
+           "extract_methods", "extract_delaunay_memory", "extract_coverage", "extract_sdf", "extract_bridge", "repair", "reverse",
            "diagnostics", "textured", "photos", "photos_sfm"]
 RESULTS_ONLY = ["demo"]  # measured by hand (`make demo` twice), no script
 
