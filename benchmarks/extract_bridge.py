@@ -26,8 +26,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_CHAMFER_REL = 0.003
 TARGET_F0P5 = 0.95
+# tests/test_graphs.py TINY["bridge"], stopped at the metrics this script reads (a smoke run, not a result)
 TINY = {"params": {"n": 3000, "views": 6, "size": 48, "iterations": 20, "test_every": 3, "resolution": 64, "rn": 4000},
-        "nodes": {"primitives": {"params": {"min_points": 0.02}}}}  # = tests/test_graphs.py TINY["bridge"]
+        "nodes": {"geometry": {"params": {"n_samples": 5000, "quality": False}}}, "outputs": ["geometry", "images"]}
 
 
 def _overrides(items: list[str]) -> dict:
