@@ -301,6 +301,37 @@ def brep_coverage(b, mesh, tau: float, n: int = 200000, seed: int = 7) -> float:
     return float((cKDTree(P).query(Q)[0] < tau).mean())
 
 
+def gearbox_brep(n_samples: int = 20000) -> int:
+    """cad.template planetary_gearbox -> tessellate -> mesh_samples -> primitives (min_points 0.002) -> nurbs ->
+    reverse.brep (cells=True); prints what it gave and the CPU seconds of reverse.brep (process + forked children)."""
+    import resource
+
+    from splatbridge.nodes.cad import tessellate
+    from splatbridge.nodes.cad.templates import build_template
+    from splatbridge.nodes.reverse.brep import brep as reverse_brep
+    from splatbridge.nodes.reverse.nurbs import nurbs
+    from splatbridge.nodes.reverse.prefilter import mesh_samples
+    from splatbridge.nodes.reverse.primitives import primitives
+
+    def cpu():
+        a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+    mesh = tessellate(build_template("planetary_gearbox"))
+    s = mesh_samples(mesh, n=n_samples, seed=0)
+    p = nurbs(s, primitives(s, min_points=0.002, seed=0))
+    diag = float(np.linalg.norm(mesh.vertices.max(0) - mesh.vertices.min(0)))
+    c0, w0 = cpu(), time.perf_counter()
+    b = reverse_brep(p, s, cells=True)
+    dc, dw = cpu() - c0, time.perf_counter() - w0
+    i = b.info
+    print(f"gearbox: {len(p.items)} items; reverse.brep method {i.get('method')}, solid {i['is_solid']}, valid "
+          f"{i['is_valid']}, {i.get('free_edges')} free edges, {i['n_faces']} faces, {i.get('n_shells')} shells, CAD area "
+          f"coverage {brep_coverage(b, mesh, BREP_COVER_TAU * diag):.3f}; {dc:.1f} CPU s, {dw:.1f} s wall")
+    print("  why not solid:", i.get("why_not_solid"), "| cell tries:", i.get("fuse_failures", [])[:1])
+    return 0
+
+
 def heldout_report(rows: list[dict], halves: dict, n_samples: int, peers: dict) -> list[str]:
     lines = [f"## reverse: held-out part families ({n_samples} samples per part, seed {HELDOUT_SEED})", "",
              f"{HELDOUT_PARTS} parts from `nodes/cad/part_families.py` (elbows, countersunk plates, blocks with every edge "
@@ -388,7 +419,12 @@ def main(argv=None) -> int:
     ap.add_argument("--parts", default="", help="comma-separated part indices (overrides --split)")
     ap.add_argument("--brep", action="store_true", help="also build reverse.brep per held-out part (solid? coverage, Chamfer)")
     ap.add_argument("--no-cgal", action="store_true", help="skip CGAL (B-rep runs: the detection table is then ours only)")
+    ap.add_argument("--gearbox", action="store_true",
+                    help="only the demo's gearbox straight from its CAD tessellation through reverse.brep (cells, then "
+                         "the fallback); prints solid, coverage and CPU seconds (issue 17 item 4)")
     args = ap.parse_args(argv)
+    if args.gearbox:
+        return gearbox_brep()
     n = 2000 if args.tiny else args.n
     kinds = ["plane", "cylinder"] if args.tiny else KINDS
     parts = ["capped_pin"] if args.tiny else CAD_PARTS
