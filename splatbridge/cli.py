@@ -8,7 +8,11 @@ import os
 import sys
 import traceback
 
-from .errors import SplatbridgeError
+# torch's OpenMP workers otherwise spin while they wait, taking the cores Warp's threads need (measured by
+# the fit.sdf work on 2 cores: 0.58 s of CPU a step spinning, 0.045 s passive); set before torch loads
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from .errors import SplatbridgeError  # noqa: E402
 
 EPILOG = """examples:
   splatbridge graphs                                   list shipped graphs

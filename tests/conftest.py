@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as the CLI does: torch's idle workers do not spin (before torch loads)
 ROOT = Path(__file__).resolve().parents[1]
 
 
