@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as the CLI (a67f824): idle OpenMP workers must not spin
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_CHAMFER_REL = 0.003
 TARGET_F0P5 = 0.95
