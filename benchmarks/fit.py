@@ -26,6 +26,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
+from sections import write_section  # noqa: E402
 import psutil
 import torch
 
@@ -141,19 +144,6 @@ def _step_runner(init, cams, gt, rast):
     return step
 
 
-def _write_section(path: Path, mark: str, text: str) -> None:
-    """Replace the part of ``path`` from ``mark`` to the next ``mark`` (or append it)."""
-    old = path.read_text() if path.exists() else ""
-    block = f"{mark}\n{text}\n{mark}\n"
-    if old.count(mark) >= 2:
-        a = old.index(mark)
-        b = old.index(mark, a + len(mark)) + len(mark)
-        new = old[:a] + block.rstrip("\n") + old[b:]
-    else:
-        new = old.rstrip("\n") + "\n\n" + block
-    path.write_text(new)
-
-
 def step_main(tiny: bool, out_path: Path, threads: int) -> int:
     """Old vs new fit step, interleaved (ABBA) in one process; medians and the old/new ratio."""
     sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
@@ -199,7 +189,7 @@ def step_main(tiny: bool, out_path: Path, threads: int) -> int:
               f"{med['today'][3]:.1f} ms CPU).", ""]
     text = "\n".join(lines)
     print(text)
-    _write_section(out_path, STEP_MARK, text)
+    write_section(out_path, STEP_MARK, text)
     return 0
 
 
@@ -265,7 +255,7 @@ def table_main(tiny: bool, out_path: Path) -> int:
     L.append("")
     text = "\n".join(L)
     print(text)
-    _write_section(out_path, TABLE_MARK, text)
+    write_section(out_path, TABLE_MARK, text)
     return 0
 
 

@@ -34,6 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
+from sections import write_section  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 
 from splatbridge.nodes.cameras.orbit import orbit  # noqa: E402
@@ -224,19 +227,6 @@ def _table(rows: dict, P: dict, fit: bool, tiny: bool, cmd: str = "") -> str:
     return "\n".join(lines)
 
 
-def _write_section(path: Path, mark: str, text: str) -> None:
-    """Replace the part of ``path`` from ``mark`` to the next ``mark`` (or append it); as benchmarks/fit.py."""
-    old = path.read_text() if path.exists() else ""
-    block = f"{mark}\n{text}\n{mark}\n"
-    if old.count(mark) >= 2:
-        a = old.index(mark)
-        b = old.index(mark, a + len(mark)) + len(mark)
-        new = old[:a] + block.rstrip("\n") + old[b:]
-    else:
-        new = old.rstrip("\n") + "\n\n" + block
-    path.write_text(new)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true")
@@ -271,7 +261,7 @@ def main(argv=None) -> int:
     if a.assets:
         cmd += " --assets <one at a time>"
     text = _table(rows, P, not a.no_fit, a.tiny, cmd)
-    _write_section(out, MARK, text)
+    write_section(out, MARK, text)
     print(text)
     return 0
 
