@@ -16,7 +16,6 @@ The SfM section (cameras estimated by ``sfm.colmap``) is the other half of bench
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from pathlib import Path
@@ -26,6 +25,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "tests" / "support"))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
+from sections import write_marked  # noqa: E402
 
 TUNE_SEED, REPORT_SEED = 1, 0
 FULL = dict(views=24, size=200, hull=128, iterations=2000, test_every=8, tsdf=256)
@@ -155,14 +156,6 @@ def _section(rows: list[dict], cmd: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_section(path: Path, section: str) -> None:
-    """Replace the fitting section of ``path`` (between its markers) or append it; other sections stay."""
-    text = path.read_text() if path.exists() else "## Photos in (issue 20)\n\n"
-    pat = re.compile(r"<!-- fitting:begin -->.*?<!-- fitting:end -->\n?", re.S)
-    text = pat.sub(lambda _: section, text) if pat.search(text) else text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tiny", action="store_true", help="seconds-scale smoke run")
@@ -185,7 +178,8 @@ def main() -> int:
             rows.append(r)
     cmd = "python benchmarks/photos.py" + (" --tiny" if args.tiny else "") + (f" --seeds {args.seeds}" if args.seeds else "") + \
         (f" --iterations {args.iterations}" if args.iterations else "")
-    write_section(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), _section(rows, cmd))
+    write_marked(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), "fitting", _section(rows, cmd),
+                 "## Photos in (issue 20)\n\n")
     return 0
 
 

@@ -13,7 +13,6 @@ is the held-out capture; both are printed. The fitting section of the same resul
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import tempfile
 import time
@@ -21,6 +20,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests" / "support"))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
+from sections import write_marked  # noqa: E402
 
 TUNE_SEED, REPORT_SEED = 1, 0
 FULL = dict(n_views=24, width=320, height=240)
@@ -74,14 +75,6 @@ def section(rows: list[dict], cmd: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_section(path: Path, text_section: str) -> None:
-    """Replace the sfm section of ``path`` (between its markers) or append it; other sections stay."""
-    text = path.read_text() if path.exists() else "## Photos in (issue 20)\n\n"
-    pat = re.compile(r"<!-- sfm:begin -->.*?<!-- sfm:end -->\n?", re.S)
-    text = pat.sub(lambda _: text_section, text) if pat.search(text) else text.rstrip("\n") + "\n\n" + text_section
-    path.write_text(text)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tiny", action="store_true", help="seconds-scale smoke run")
@@ -95,7 +88,8 @@ def main() -> int:
             print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
             rows.append(r)
     cmd = "python benchmarks/photos_sfm.py" + (" --tiny" if args.tiny else "")
-    write_section(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), section(rows, cmd))
+    write_marked(HERE / "results" / ("photos_tiny.md" if args.tiny else "photos.md"), "sfm", section(rows, cmd),
+                 "## Photos in (issue 20)\n\n")
     return 0
 
 

@@ -15,7 +15,6 @@ import os
 import sys
 import threading
 import time
-from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -247,20 +246,25 @@ def _short(a: Artifact | None) -> str:
         return type(a).__name__
 
 
-@contextmanager
-def _process_settings():
-    """Process-wide library state a run needs, set here on the calling (main) thread before any node is
-    dispatched and restored after: torch's intra-op thread count. Nodes never set process state."""
-    torch = sys.modules.get("torch")
-    if torch is None:
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(torch_threads())
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
+class _ProcessSettings:
+    """Process-wide library state a run needs, set on the calling (main) thread before a node that needs it
+    is dispatched, and restored after the run: torch's intra-op thread count. torch may be first imported
+    mid-run (a cached run imports only the nodes that compute), so ``apply`` runs again after each import.
+    Nodes never set process state."""
+
+    def __init__(self):
+        self.before: int | None = None
+
+    def apply(self) -> None:
+        torch = sys.modules.get("torch")
+        if torch is not None and self.before is None:
+            self.before = torch.get_num_threads()
+            torch.set_num_threads(torch_threads())
+
+    def restore(self) -> None:
+        if self.before is not None:
+            sys.modules["torch"].set_num_threads(self.before)
+            self.before = None
 
 
 class _Resources:
@@ -336,6 +340,7 @@ class _Run:
         self.idents: dict[str, CodeIdentity] = {}
         self.stored_settings: dict[str, dict] = {}  # __key_settings__ from the manifest, for unimported modules
         self.imported: set[str] = set()  # nodes whose code closure this process has imported
+        self.settings = _ProcessSettings()
         self.failure: BaseException | None = None
         self.blocked: dict[str, str] = {}  # node -> the failed node upstream of it
         self.res = _Resources(resources)
@@ -374,6 +379,7 @@ class _Run:
         load_module(spec)
         import_closure(spec, self.idents[name])
         self.imported.add(name)
+        self.settings.apply()  # torch may have just been imported: give it the run's thread count
 
     def failed_record(self, name: str, status: str, error: str | None, key: str = "") -> NodeRecord:
         b = self.graph.nodes[name]
@@ -455,7 +461,8 @@ class _Run:
         running: dict[Future, tuple[str, str, dict]] = {}
         sampler = _RssSampler()
         try:
-            with _process_settings(), ThreadPoolExecutor(max_workers=self.pool_size, thread_name_prefix="sb-node") as pool:
+            self.settings.apply()
+            with ThreadPoolExecutor(max_workers=self.pool_size, thread_name_prefix="sb-node") as pool:
                 while self.pending or running:
                     if self.failure is None or self.keep_going:
                         self.dispatch(pool, running, sampler)
@@ -466,6 +473,7 @@ class _Run:
                         self.collect(f, *running.pop(f))
         finally:
             sampler.close()
+            self.settings.restore()
         for n in self.pending:
             self.records[n] = self.failed_record(n, "skipped", "not run: the run stopped at the first failure "
                                                                "(--keep-going runs every node not downstream of it)")

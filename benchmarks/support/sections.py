@@ -16,3 +16,14 @@ def write_section(path: Path, mark: str, text: str) -> None:
     else:
         new = old.rstrip("\n") + "\n\n" + block
     path.write_text(new)
+
+
+def write_marked(path: Path, name: str, section: str, header: str = "") -> None:
+    """Replace the block from ``<!-- name:begin -->`` to ``<!-- name:end -->`` (``section`` carries both
+    markers) or append it; a new file starts with ``header``."""
+    import re
+
+    text = path.read_text() if path.exists() else header
+    pat = re.compile(rf"<!-- {re.escape(name)}:begin -->.*?<!-- {re.escape(name)}:end -->\n?", re.S)
+    text = pat.sub(lambda _: section, text) if pat.search(text) else text.rstrip("\n") + "\n\n" + section
+    path.write_text(text)

@@ -241,6 +241,11 @@ def test_crop_to_hull_drops_surface_outside_the_masks(cap):
     assert len(kept.faces) == len(both.faces)
     with pytest.raises(InputError, match="outside the masks' visual hull"):
         crop_to_hull(Mesh(floater.vertices, floater.faces, units="mm"), photos)
+    # a keel under the part (inside the hull: no camera sees under the mat) is flattened onto a given floor
+    keel = trimesh.creation.box((20, 20, 6))
+    keel.apply_translation((0, 0, -2))
+    low = crop_to_hull(Mesh(keel.vertices, keel.faces, units="mm"), photos, floor=0.0)
+    assert low.vertices[:, 2].min() == 0.0 and low.vertices[:, 2].max() == 1.0
 
 
 def test_colmap_split_lists(cap, tmp_path):
@@ -259,8 +264,3 @@ def test_colmap_split_lists(cap, tmp_path):
     (root / "train_list.txt").write_text("r_999.png\n")
     with pytest.raises(InputError, match=r"train_list.txt: 1 listed images are not in the model.*r_999"):
         load(path=str(root), split="train")
-    # a keel under the part (inside the hull: no camera sees under the mat) is flattened onto a given floor
-    keel = trimesh.creation.box((20, 20, 6))
-    keel.apply_translation((0, 0, -2))
-    low = crop_to_hull(Mesh(keel.vertices, keel.faces, units="mm"), photos, floor=0.0)
-    assert low.vertices[:, 2].min() == 0.0 and low.vertices[:, 2].max() == 1.0
