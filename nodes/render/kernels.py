@@ -363,16 +363,22 @@ def _rect_maha_min(q: wp.vec3, x0: float, x1: float, y0: float, y1: float) -> fl
 
 
 @wp.func
-def _tile_box(mu: wp.vec2, q: wp.vec3, thr: float, tiles_x: int, tiles_y: int) -> wp.vec4i:
-    """Tiles [tx0, tx1) × [ty0, ty1) whose pixel centres may fall in the ellipse dᵀ Q d <= thr."""
-    det = q[0] * q[2] - q[1] * q[1]
-    ex = wp.sqrt(thr * q[2] / det)  # ellipse half extents: sqrt(thr Σ'_xx), sqrt(thr Σ'_yy)
-    ey = wp.sqrt(thr * q[0] / det)
+def _tile_box_e(mu: wp.vec2, ex: float, ey: float, tiles_x: int, tiles_y: int) -> wp.vec4i:
+    """``_tile_box`` with the ellipse half extents given (the REC record's, the same floats)."""
     tx0 = wp.max(int(wp.floor((mu[0] - ex - 0.5) / float(TILE))), 0)
     tx1 = wp.min(int(wp.floor((mu[0] + ex - 0.5) / float(TILE))) + 1, tiles_x)
     ty0 = wp.max(int(wp.floor((mu[1] - ey - 0.5) / float(TILE))), 0)
     ty1 = wp.min(int(wp.floor((mu[1] + ey - 0.5) / float(TILE))) + 1, tiles_y)
     return wp.vec4i(tx0, tx1, ty0, ty1)
+
+
+@wp.func
+def _tile_box(mu: wp.vec2, q: wp.vec3, thr: float, tiles_x: int, tiles_y: int) -> wp.vec4i:
+    """Tiles [tx0, tx1) × [ty0, ty1) whose pixel centres may fall in the ellipse dᵀ Q d <= thr."""
+    det = q[0] * q[2] - q[1] * q[1]
+    ex = wp.sqrt(thr * q[2] / det)  # ellipse half extents: sqrt(thr Σ'_xx), sqrt(thr Σ'_yy)
+    ey = wp.sqrt(thr * q[0] / det)
+    return _tile_box_e(mu, ex, ey, tiles_x, tiles_y)
 
 
 @wp.func
@@ -382,16 +388,6 @@ def _tile_hit(mu: wp.vec2, q: wp.vec3, thr: float, tx: int, ty: int, width: int,
     y0 = float(ty * TILE) + 0.5 - mu[1]
     y1 = float(wp.min(ty * TILE + TILE, height) - 1) + 0.5 - mu[1]
     return _rect_maha_min(q, x0, x1, y0, y1) <= thr
-
-
-@wp.func
-def _tile_box_e(mu: wp.vec2, ex: float, ey: float, tiles_x: int, tiles_y: int) -> wp.vec4i:
-    """``_tile_box`` with the ellipse half extents given (the REC record's, the same floats)."""
-    tx0 = wp.max(int(wp.floor((mu[0] - ex - 0.5) / float(TILE))), 0)
-    tx1 = wp.min(int(wp.floor((mu[0] + ex - 0.5) / float(TILE))) + 1, tiles_x)
-    ty0 = wp.max(int(wp.floor((mu[1] - ey - 0.5) / float(TILE))), 0)
-    ty1 = wp.min(int(wp.floor((mu[1] + ey - 0.5) / float(TILE))) + 1, tiles_y)
-    return wp.vec4i(tx0, tx1, ty0, ty1)
 
 
 @wp.func
