@@ -110,6 +110,9 @@ class FitConfig(DensityConfig):
                                          "colour map")] = 0.01
     from_mesh: Annotated[bool | None, Field(description="the input Gaussians were initialised on the mesh (lower "
                                             "prune threshold); None = when 'mesh' is given or they are bound")] = None
+    antialiased: Annotated[bool, Field(description="3dgs / hybrid: train with the antialiased rasteriser (opacity "
+                                       "times sqrt(det Σ / det(Σ + 0.3 I)), gsplat 'antialiased'); render the "
+                                       "result with render.gaussians(antialiased=true)")] = False
     seed: int = 0
 
     def __init__(self, density: DensityConfig | None = None, **params):
@@ -179,6 +182,8 @@ def _check_inputs(g: Gaussians, cams: Cameras, target: RenderSet, mesh: Mesh | N
         problems.append(f"mode must be '3dgs', 'surfel' or 'hybrid', got {cfg.mode!r}")
     if cfg.mode == "hybrid" and mesh is None:
         problems.append("mode='hybrid' needs the 'mesh' input (the opaque mesh the Gaussians are composited with)")
+    if cfg.antialiased and cfg.mode == "surfel":
+        problems.append("antialiased=true applies to mode '3dgs' / 'hybrid' (the EWA low-pass compensation), not 'surfel'")
     if cfg.distortion > 0 and cfg.mode != "surfel":
         problems.append(f"distortion={cfg.distortion} needs mode='surfel' (3DGS renders have no ray-splat depths)")
     if problems:
@@ -246,6 +251,8 @@ class _Run:
         extra = {}
         if self.rasterize is _warp_rasterize and mode == "3dgs" and self.cfg.depth_normal <= 0:
             extra["extra_outputs"] = False  # no normal / median depth / part id: the loss reads none (same bytes)
+        if self.cfg.antialiased:
+            extra["antialiased"] = True
         return self.rasterize(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], self.model.sh,
                               self.views.w2c[view], self.views.intr[view], W, H, sh_degree=self.degree,
                               background=bg, absgrad_accum=accum, mode=mode, near=NEAR_FRACTION * self.extent,

@@ -181,14 +181,16 @@ def _project_inputs(means, log_scales, quats, logits, sh, oscale=None):
             keep(sh, wp.vec3)]
 
 
-def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, kernel=K.project):
-    """``kernels.project`` (or its Warp-generated adjoint) over halves of the Gaussians concurrently."""
+def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, kernel=K.project, aa: bool = False):
+    """``kernels.project`` (or its Warp-generated adjoint) over halves of the Gaussians concurrently;
+    ``aa``: the 3DGS kernel's antialiased flag (``rasterize(antialiased=)``)."""
     n = inputs[0].shape[0]
     if n == 0:
         return
     n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     ranges = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    cam = cam + [int(aa)] if kernel is K.project else cam
     if adj_inputs is None:
         _run_ranges(lambda a, b: wp.launch(kernel, b - a, inputs + cam + [a], outputs, device=_DEVICE), ranges)
     else:
@@ -197,7 +199,7 @@ def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, ker
                                            adjoint=True, device=_DEVICE), ranges)
 
 
-def _project_backward(inputs, grads, proj, cam, adj) -> None:
+def _project_backward(inputs, grads, proj, cam, adj, aa: bool = False) -> None:
     """Gradients of ``kernels.project`` (3DGS) into ``grads`` (means, log_scales, quats, logits, sh, oscale):
     the hand-written ``project_backward`` for the geometry and opacity, Warp's adjoint of ``sh_colors`` for
     the colour; both over halves of the Gaussians like the forward."""
@@ -206,7 +208,7 @@ def _project_backward(inputs, grads, proj, cam, adj) -> None:
     rot, trans, centre, fx, fy, _cx, _cy, width, height, degree, _near = cam
     v_means_sh = _zeros(n, 3) if degree > 0 else None
     geo_in = [_wp(means, wp.vec3), _wp(log_scales, wp.vec3), _wp(quats, wp.vec4), _wp(logits), _wp(oscale),
-              proj.view(proj.radii), rot, trans, fx, fy, width, height]
+              proj.view(proj.radii), rot, trans, fx, fy, width, height, int(aa)]
     geo_adj = [_wp(adj["mean2d"], wp.vec2), _wp(adj["conic"], wp.vec3), _wp(adj["depth"]), _wp(adj["opacity"])]
     geo_out = [_wp(grads[0], wp.vec3), _wp(grads[1], wp.vec3), _wp(grads[2], wp.vec4), _wp(grads[3]), _wp(grads[5]),
                int(degree == 0), proj.view(proj.colors), _wp(adj["colors"], wp.vec3), _wp(grads[4], wp.vec3)]
@@ -272,7 +274,7 @@ class _RasterizeFn(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means, log_scales, quats, logits, sh, oscale, w2c, intrinsics, background, part_id,
                 absgrad_accum, mesh_depth, bg_px, settings):
-        width, height, degree, near, mode, n_parts, extras = settings
+        width, height, degree, near, mode, n_parts, extras, aa = settings
         surfel = mode == "surfel"
         n = means.shape[0]
         dev_inputs = [t.detach().to(torch.float32).contiguous() for t in (means, log_scales, quats, logits, sh, oscale)]
@@ -281,7 +283,7 @@ class _RasterizeFn(torch.autograd.Function):
         ctx.cam = cam
         kernel = SK.surfel_project if surfel else K.project
         if n:
-            _launch_project(_project_inputs(*dev_inputs), cam, proj.warp_outputs(), kernel=kernel)
+            _launch_project(_project_inputs(*dev_inputs), cam, proj.warp_outputs(), kernel=kernel, aa=aa)
         ids, starts, ends, total = _bin(proj, width, height)
         tiles_x = -(-width // K.TILE)
         P = width * height
@@ -355,7 +357,7 @@ class _RasterizeFn(torch.autograd.Function):
     @staticmethod
     def backward(ctx, v_rgb, v_alpha, v_depth, _vm, v_normal, _vp, _vr, _vpa, v_dist):
         means, log_scales, quats, logits, sh, oscale, ids, starts, out_depth, T_final, last = ctx.saved_tensors
-        width, height, degree, near, mode, n_parts, _extras = ctx.settings
+        width, height, degree, near, mode, n_parts, _extras, aa = ctx.settings
         surfel = mode == "surfel"
         proj = ctx.proj
         if proj is None:
@@ -421,7 +423,7 @@ class _RasterizeFn(torch.autograd.Function):
                 _launch_project(_project_inputs(*inputs), ctx.cam, outputs, _project_inputs(*grads),
                                 _warp_views(adj_t), kernel=SK.surfel_project)
             else:
-                _project_backward(inputs, grads, proj, ctx.cam, adj)
+                _project_backward(inputs, grads, proj, ctx.cam, adj, aa)
         grads = [g.to(t.dtype) for g, t in zip(grads, (means, log_scales, quats, logits, sh, oscale))]
         ctx.proj = None
         _POOL.give(proj)
@@ -431,7 +433,8 @@ class _RasterizeFn(torch.autograd.Function):
 def rasterize(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, width: int, height: int, *,
               sh_degree: int | None = None, background=None, part_id=None, near: float = 0.01,
               absgrad_accum=None, mode: str = "3dgs", part_weights=None, part_alpha: bool = False,
-              mesh_depth=None, mesh_rgb=None, extra_outputs: bool = True) -> dict[str, torch.Tensor]:
+              mesh_depth=None, mesh_rgb=None, extra_outputs: bool = True,
+              antialiased: bool = False) -> dict[str, torch.Tensor]:
     """Render one camera with the Warp tile rasteriser; differentiable in rgb, alpha and depth.
 
     means (N,3), log_scales (N,3), quats (N,4 wxyz, any length), logit_opacities (N,), sh (N,K,3):
@@ -451,6 +454,10 @@ def rasterize(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, wi
     colour replaces the background under the remaining transmittance (UniMGS-style one pass).
     ``extra_outputs=False`` (3DGS): median_depth, normal and part_id are not computed and not returned (a
     fit that reads only rgb / alpha / depth saves their per-pair work); surfels always compute them.
+    ``antialiased=True`` (3DGS; gsplat's ``rasterize_mode="antialiased"``, Mip-Splatting's 2D filter): each
+    opacity is multiplied by ρ = sqrt(max(0, det Σ / det(Σ + 0.3·I))) of its screen covariance Σ, so the 0.3 px²
+    low-pass no longer dilates splat outlines by ~1 px; the extent and the 1/255 cut use o·ρ, and the
+    gradients carry ∂ρ/∂Σ and ∂ρ/∂o. Off by default (the same bytes as before the option).
     """
     degree = check_inputs(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, width, height,
                           sh_degree, background, part_id, absgrad_accum, where="rasterize")
@@ -460,12 +467,15 @@ def rasterize(means, log_scales, quats, logit_opacities, sh, w2c, intrinsics, wi
                              f"got device {t.device}")
     oscale, n_parts, md, bg_px = check_modes(means, part_id, width, height, background, mode, part_weights,
                                              part_alpha, mesh_depth, mesh_rgb, where="rasterize")
+    if antialiased and mode == "surfel":
+        raise InputError("rasterize: antialiased=True applies to mode='3dgs' only (the opacity compensation of "
+                         "the EWA low-pass); surfels use the 2DGS screen-space filter, pass antialiased=False")
     bg = (0.0, 0.0, 0.0) if background is None else tuple(float(v) for v in background.detach().cpu())
     K_use = (degree + 1) ** 2
     sh_in = sh[:, :K_use] if sh.shape[1] != K_use else sh
     out = _RasterizeFn.apply(means, log_scales, quats, logit_opacities, sh_in, oscale, w2c, intrinsics, bg, part_id,
                              absgrad_accum, md, bg_px, (int(width), int(height), degree, float(near), mode, n_parts,
-                                                                bool(extra_outputs)))
+                                                                bool(extra_outputs), bool(antialiased)))
     keys = ("rgb", "alpha", "depth", "median_depth", "normal", "part_id", "radii")
     res = dict(zip(keys, out[:7]))
     if not extra_outputs and mode != "surfel":

@@ -103,12 +103,20 @@ def _eval_sh(sh: wp.array2d(dtype=wp.vec3), i: int, degree: int, d: wp.vec3) -> 
     return out
 
 
+@wp.func
+def _aa_rho(a: float, b: float, c: float) -> float:
+    """Antialiased-mode opacity factor ρ = sqrt(max(0, det Σ / det Σ')) of the low-passed screen covariance
+    Σ' = [[a, b], [b, c]] = Σ + LOWPASS·I (det Σ' > 0 here)."""
+    det_raw = (a - LOWPASS) * (c - LOWPASS) - b * b
+    return wp.sqrt(wp.max(det_raw / (a * c - b * b), 0.0))
+
+
 @wp.kernel
 def project(
     means: wp.array(dtype=wp.vec3), log_scales: wp.array(dtype=wp.vec3), quats: wp.array(dtype=wp.vec4),
     logits: wp.array(dtype=float), oscale: wp.array(dtype=float), sh: wp.array2d(dtype=wp.vec3),
     rot: wp.mat33, trans: wp.vec3, cam_centre: wp.vec3, fx: float, fy: float, cx: float, cy: float,
-    width: int, height: int, degree: int, near: float, i_begin: int,
+    width: int, height: int, degree: int, near: float, aa: int, i_begin: int,
     mean2d: wp.array(dtype=wp.vec2), conic: wp.array(dtype=wp.vec3), depth: wp.array(dtype=float),
     opacity: wp.array(dtype=float), colors: wp.array(dtype=wp.vec3),
     normals: wp.array(dtype=wp.vec3), radii: wp.array(dtype=int), cutoff: wp.array(dtype=float),
@@ -116,7 +124,12 @@ def project(
 ):
     """Per Gaussian (from ``i_begin``): screen mean (px), conic [a, b, c] of Σ'⁻¹, camera z, sigmoid opacity,
     colour, camera-facing shortest axis, radius and cut-off; the packed compositing record ``rec`` (see
-    REC) and the number of tiles it touches (``count_tiles``'s count, fused here: one pass fewer)."""
+    REC) and the number of tiles it touches (``count_tiles``'s count, fused here: one pass fewer).
+
+    ``aa`` != 0: antialiased mode (gsplat ``rasterize_mode="antialiased"``, Mip-Splatting's 2D filter): the
+    opacity is multiplied by ρ = sqrt(max(0, det Σ / det(Σ + LOWPASS·I))) (Σ: the screen covariance before the
+    low-pass), so the low-pass dilation keeps each splat's integrated weight; the extent, the 1/255 cut and
+    ``opacity`` all use o·ρ. ``aa`` = 0 computes exactly what the kernel did before the option."""
     i = i_begin + wp.tid()
     m = means[i]
     t = rot * m + trans
@@ -148,6 +161,8 @@ def project(
     if det <= 0.0:
         return
     o = 1.0 / (1.0 + wp.exp(-logits[i])) * oscale[i]  # oscale: per-Gaussian part weight ω_p(i) (1 by default)
+    if aa != 0:
+        o = o * _aa_rho(a, b, c)
     if 255.0 * o <= 1.0:  # α = o·G < 1/255 at every pixel
         return
     cut = 2.0 * wp.log(255.0 * o)  # opacity-aware extent: o·exp(-cut/2) = 1/255
@@ -238,7 +253,7 @@ def _quat_to_mat_backward(qn: wp.vec4, v_r: wp.mat33) -> wp.vec4:
 def project_backward(
     means: wp.array(dtype=wp.vec3), log_scales: wp.array(dtype=wp.vec3), quats: wp.array(dtype=wp.vec4),
     logits: wp.array(dtype=float), oscale: wp.array(dtype=float), radii: wp.array(dtype=int),
-    rot: wp.mat33, trans: wp.vec3, fx: float, fy: float, width: int, height: int, i_begin: int,
+    rot: wp.mat33, trans: wp.vec3, fx: float, fy: float, width: int, height: int, aa: int, i_begin: int,
     v_mean2d: wp.array(dtype=wp.vec2), v_conic: wp.array(dtype=wp.vec3), v_depth: wp.array(dtype=float),
     v_opacity: wp.array(dtype=float),
     v_means: wp.array(dtype=wp.vec3), v_log_scales: wp.array(dtype=wp.vec3), v_quats: wp.array(dtype=wp.vec4),
@@ -249,7 +264,8 @@ def project_backward(
     conic inverse, quaternion normalisation, sigmoid); ~3× cheaper than Warp's generated adjoint, which
     replays the whole kernel. The colour's adjoint comes from ``sh_colors``, or here when ``dc_only`` (SH
     degree 0: colour = max(0, C0·f_dc + 0.5), so ∂f_dc = C0·∂colour where the colour is positive). Culled
-    Gaussians get zeros."""
+    Gaussians get zeros. ``aa`` != 0 (antialiased, see ``project``): v_opacity is the cotangent of o·ρ; ρ's
+    share goes to the logit / oscale and, through ∂ρ/∂Σ', to the screen covariance."""
     i = i_begin + wp.tid()
     if radii[i] == 0:
         return
@@ -297,6 +313,18 @@ def project_backward(
     v_a = g[2] * inv_det + v_det * c
     v_c = g[0] * inv_det + v_det * a
     v_b = -g[1] * inv_det - 2.0 * b * v_det
+    sig = 1.0 / (1.0 + wp.exp(-logits[i]))
+    vo = v_opacity[i]
+    rho = float(1.0)
+    if aa != 0:
+        # ρ² = det Σ / det Σ' with Σ = Σ' − L·I: ∂ρ²/∂a = ((1 − ρ²)·c − L) / det Σ', ∂ρ²/∂c likewise,
+        # ∂ρ²/∂b = −2b(1 − ρ²) / det Σ'; ∂ρ = ∂ρ² / (2ρ) (ρ > 1/255 for every Gaussian not culled)
+        rho = _aa_rho(a, b, c)
+        v_r2 = vo * sig * oscale[i] * 0.5 / rho
+        one_m = 1.0 - rho * rho
+        v_a = v_a + v_r2 * (one_m * c - LOWPASS) * inv_det
+        v_c = v_c + v_r2 * (one_m * a - LOWPASS) * inv_det
+        v_b = v_b - v_r2 * 2.0 * b * one_m * inv_det
     v_C = v_a * wp.outer(j0, j0) + v_b * wp.outer(j0, j1) + v_c * wp.outer(j1, j1)
     v_j0 = 2.0 * v_a * Cj0 + v_b * Cj1
     v_j1 = 2.0 * v_c * Cj1 + v_b * Cj0
@@ -330,8 +358,8 @@ def project_backward(
     v_qn = _quat_to_mat_backward(qn, v_R)
     v_quats[i] = v_quats[i] + (v_qn - qn * wp.dot(qn, v_qn)) / qlen
 
-    sig = 1.0 / (1.0 + wp.exp(-logits[i]))
-    vo = v_opacity[i]
+    if aa != 0:
+        vo = vo * rho
     v_logits[i] = v_logits[i] + vo * oscale[i] * sig * (1.0 - sig)
     v_oscale[i] = v_oscale[i] + vo * sig
 

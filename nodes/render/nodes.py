@@ -25,11 +25,17 @@ PartWeights = Annotated[list[Annotated[float, Field(ge=0)]] | None, Field(
     description="per-part weight ω_p scaling the opacity of part p's Gaussians (0 removes the part, 1 keeps it); "
                 "None: all 1")]
 PartAlpha = Annotated[bool, Field(description="add extras['part_alpha'] (C,P,H,W): each part's share of alpha")]
+Antialiased = Annotated[bool, Field(description="3dgs only: multiply each opacity by sqrt(det Σ / det(Σ + 0.3 I)) of its "
+                                                "screen covariance (gsplat 'antialiased', Mip-Splatting 2D filter), "
+                                                "so the 0.3 px² low-pass does not dilate splat outlines")]
 
 
 def _render(gaussians: Gaussians, cameras: Cameras, where: str, *, background, sh_degree, near, mode, part_weights,
-            part_alpha, mesh_views: RenderSet | None = None) -> RenderSet:
+            part_alpha, mesh_views: RenderSet | None = None, antialiased: bool = False) -> RenderSet:
     K = gaussians.sh.shape[1]
+    if antialiased and mode != "3dgs":
+        raise InputError(f"{where}: antialiased=true applies to mode '3dgs' only, got mode '{mode}'")
+    aa = {"antialiased": True} if antialiased else {}
     if sh_degree is not None and (sh_degree + 1) ** 2 > K:
         raise InputError(f"{where}: sh_degree={sh_degree} needs {(sh_degree + 1) ** 2} SH coefficients, "
                          f"the Gaussians carry {K}")
@@ -65,7 +71,7 @@ def _render(gaussians: Gaussians, cameras: Cameras, where: str, *, background, s
             out = rasterize(g["means"], g["log_scales"], g["quats"], g["logit_opacities"], g["sh"],
                             torch.from_numpy(cameras.w2c[i]), intr, W, H,
                             sh_degree=sh_degree, background=bg, part_id=part, near=near, mode=mode,
-                            part_weights=pw, part_alpha=part_alpha, **occ)
+                            part_weights=pw, part_alpha=part_alpha, **occ, **aa)
             for k in bufs:
                 bufs[k][i] = out[k].numpy()
             for k in extras:
@@ -100,16 +106,18 @@ def render_gaussians(
     mode: Mode = "3dgs",
     part_weights: PartWeights = None,
     part_alpha: PartAlpha = False,
+    antialiased: Antialiased = False,
 ) -> RenderSet:
     """Render 3D Gaussians into every camera (Warp tile rasteriser, no gradients).
 
     Fills rgb (C,H,W,3), alpha, expected camera-z depth, world normal (alpha-weighted camera-facing
     shortest axes; surfel mode: disk normals), dominant part id, and extras["median_depth"] (C,H,W);
     surfel mode adds extras "distortion" and "depth_normal" (C,H,W); part_alpha adds "part_alpha"
-    (C,P,H,W). Conventions: docs/rasteriser.md.
+    (C,P,H,W). ``antialiased``: the opacity compensation of the 0.3 px² low-pass (render a fit made with
+    ``fit.gaussians(antialiased=true)`` this way). Conventions: docs/rasteriser.md.
     """
     return _render(gaussians, cameras, "render.gaussians", background=background, sh_degree=sh_degree, near=near,
-                   mode=mode, part_weights=part_weights, part_alpha=part_alpha)
+                   mode=mode, part_weights=part_weights, part_alpha=part_alpha, antialiased=antialiased)
 
 
 @node("render.hybrid", version="1")

@@ -64,6 +64,21 @@ def test_bad_inputs_name_the_problem(sphere_box):
         fit_to_renders(g0, cams.subset([0]), RenderSet(target.rgb[:1], target.alpha[:1]), iterations=1, test_every=1)
 
 
+def test_antialiased_fit_trains_through_the_compensated_rasteriser(sphere_box):
+    # fit.gaussians(antialiased=true): a short fit differs from the default one and is deterministic; the
+    # default leaves every call as before (the rasteriser is called without the option); surfels refuse it
+    mesh, cams, target = sphere_box
+    g0 = surface_gaussians(mesh, 120, seed=3)
+    kw = dict(iterations=6, densify=False, seed=2)
+    a = fit_to_renders(g0, cams, target, mesh, antialiased=True, **kw)
+    b = fit_to_renders(g0, cams, target, mesh, antialiased=True, **kw)
+    c = fit_to_renders(g0, cams, target, mesh, **kw)
+    np.testing.assert_array_equal(a.means, b.means)
+    assert not np.array_equal(a.means, c.means)
+    with pytest.raises(InputError, match="antialiased=true applies"):
+        fit_to_renders(g0, cams, target, mesh, antialiased=True, mode="surfel", iterations=1)
+
+
 def test_node_signature():
     spec = fit_to_renders.__splatbridge__
     assert spec.op == "fit.gaussians" and [i.name for i in spec.inputs] == ["gaussians", "cameras", "target", "mesh"]

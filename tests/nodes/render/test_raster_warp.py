@@ -274,6 +274,13 @@ def test_render_gaussians_node_fills_a_render_set():
     assert (rs.part_id[1] == ref["part_id"].numpy()).mean() > 0.995
     with pytest.raises(InputError, match="sh_degree=2"):
         render_gaussians(gs, cams, sh_degree=2)
+    # antialiased: the rasteriser's antialiased render of each camera; surfels refuse it by name
+    aa = render_gaussians(gs, cams.subset([1]), background=[1.0, 1.0, 1.0], antialiased=True)
+    want = rasterize(*(s[k] for k in ARGS), views[1][0], K, W, H, background=torch.ones(3), antialiased=True)
+    np.testing.assert_array_equal(aa.rgb[0], want["rgb"].numpy())
+    assert np.abs(aa.rgb[0] - rs.rgb[1]).max() > 1e-2
+    with pytest.raises(InputError, match="render.gaussians: antialiased"):
+        render_gaussians(gs, cams, mode="surfel", antialiased=True)
 
 
 def test_same_inputs_and_threads_give_the_same_bytes():
@@ -335,3 +342,53 @@ def test_loss_without_depth_takes_the_no_depth_backward_with_equal_gradients():
     assert any(g.abs().sum() > 0 for g in grads[0])
     for a, b in zip(*grads):
         assert torch.equal(a, b)
+
+
+def _dense_antialiased(*params, w2c, K, **kw):
+    """The dense reference with gsplat's antialiased compensation, built here from its own projection: the
+    opacity times ρ = sqrt(max(0, det Σ / det(Σ + 0.3 I))) as a per-Gaussian part weight (so the 1/255 cut
+    and the extent use o·ρ, and autograd carries ∂ρ through Σ)."""
+    s = dict(zip(ARGS, params))
+    deg = int(round(math.sqrt(s["sh"].shape[1]))) - 1
+    p = R.project(*params, w2c, K, W, H, deg, 0.01)
+    ca, cb, cc = p["conic"].unbind(-1)
+    dc = ca * cc - cb * cb
+    a, b, c = cc / dc, -cb / dc, ca / dc  # Σ + 0.3 I = conic⁻¹
+    rho = torch.sqrt(torch.clamp_min(((a - R.LOWPASS) * (c - R.LOWPASS) - b * b) / (a * c - b * b), 0.0))
+    part = torch.arange(len(rho), dtype=torch.int32)
+    return R.rasterize_dense(*params, w2c, K, W, H, part_id=part, part_weights=rho, **kw)
+
+
+def test_antialiased_mode_matches_the_compensated_dense_reference():
+    # gsplat rasterize_mode="antialiased": forward at 1e-4 against the float64 dense reference (tiny splats,
+    # ρ from ~0.02 up, so the compensation and its o·ρ cut matter), gradients against its autograd (∂ρ/∂Σ and
+    # ∂ρ/∂o included); off by default with the same bytes; surfels refuse it
+    s = R.random_scene(400, sh_degree=3, seed=0, scale_range=(-5.0, -2.0))
+    bg = torch.tensor([0.2, 0.5, 0.1])
+    w2c, K = _cameras()[1]
+    out = rasterize(*(s[k] for k in ARGS), w2c, K, W, H, background=bg, antialiased=True)
+    ref = _dense_antialiased(*(s[k].double() for k in ARGS), w2c=w2c.double(), K=K.double(), background=bg.double())
+    plain = rasterize(*(s[k] for k in ARGS), w2c, K, W, H, background=bg)
+    edge = _alpha_flip_pixels(s, w2c, K)
+    assert torch.equal(out["radii"], ref["radii"]) and int((out["radii"] > 0).sum()) < int((plain["radii"] > 0).sum())
+    for k in ("rgb", "alpha"):
+        err = (out[k].double() - ref[k]).abs().reshape(H, W, -1).amax(-1)
+        assert float(err[~edge].max()) <= EXACT_TOL, k
+        assert float((plain[k].double() - ref[k]).abs().max()) > 0.1  # the compensation is not a no-op here
+    off = rasterize(*(s[k] for k in ARGS), w2c, K, W, H, background=bg, antialiased=False)
+    for k in plain:
+        assert torch.equal(off[k], plain[k]), k
+
+    g = torch.Generator().manual_seed(3)
+    cot = (torch.randn(H, W, 3, generator=g), torch.randn(H, W, generator=g), torch.randn(H, W, generator=g))
+    grads = []
+    for dense in (True, False):
+        params = [s[k].clone().requires_grad_(True) for k in ARGS]
+        o = (_dense_antialiased(*params, w2c=w2c, K=K, background=bg) if dense
+             else rasterize(*params, w2c, K, W, H, background=bg, antialiased=True))
+        ((o["rgb"] * cot[0]).sum() + (o["alpha"] * cot[1]).sum() + (o["depth"] * cot[2]).sum()).backward()
+        grads.append([p.grad for p in params])
+    for name, want, got in zip(ARGS, *grads):
+        assert_grad_close(got, want, f"antialiased {name}")
+    with pytest.raises(InputError, match="antialiased"):
+        rasterize(*(s[k] for k in ARGS), w2c, K, W, H, mode="surfel", antialiased=True)
