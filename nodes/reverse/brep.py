@@ -250,6 +250,10 @@ CELL_MAX_UNSUPPORTED = 0.25  # a cell solid with more of its area away from the 
 CELL_MIN_COVER = 0.9  # ... or when its surface lies near fewer of the samples than this share
 # (3x, 10x and a growth of 0.3 were tried there too and gave no further trusted solid)
 CELL_TRIES = ((1.0, None), (0.1, None))  # (fuzzy / tolerance, tangent growth)
+# a trusted cell solid covering at least this share of the samples ends the tries; one covering less is kept and
+# the remaining tries run, the best cover winning (slotted_plate_03: fuzzy 1x dropped a pocket-end cylinder and
+# filled the pocket, cover 0.950; fuzzy 0.1x cut it, cover 1.000)
+CELL_GOOD_COVER = 0.99
 
 
 _FUSE_CPU = threading.local()  # .spent: CPU seconds of this thread's budgeted (forked) fuses so far
@@ -547,7 +551,7 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     if use_cells:  # the cell complex closes by construction; General Fuse + fragment selection is the fallback
         from . import cells as _cells
 
-        tried, why_cells = [], []
+        tried, why_cells, trusted = [], [], None
         for factor, growth in CELL_TRIES:  # near-tangent contacts come out as pinched (invalid) faces at one
             fuzzy = factor * tolerance  # fuzzy value and clean at another
             progress(1, 4, f"building cells (fuzzy {fuzzy:.3g})")
@@ -564,8 +568,12 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
             off = info["unsupported_area"] / max(info["area"], 1e-300)
             cover = info["sample_cover"]
             if info["is_solid"] and off <= CELL_MAX_UNSUPPORTED and cover >= CELL_MIN_COVER:
-                progress(4, 4, "done")
-                return shape, info
+                if trusted is None or cover > trusted[1]["sample_cover"]:
+                    trusted = (shape, info)
+                if cover >= CELL_GOOD_COVER:
+                    break
+                why_cells.append(f"fuzzy {fuzzy:.3g}: trusted, covers {100 * cover:.1f} % of the samples")
+                continue
             if info["is_solid"]:
                 info["why_not_trusted"] = (
                     f"{100 * off:.0f} % of the cell solid's area lies away from the samples (at most "
@@ -574,6 +582,10 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
                 if off <= 2 * CELL_MAX_UNSUPPORTED and cover >= CELL_MIN_COVER and cell_result is None:
                     cell_result = (shape, info)
             why_cells.append(f"fuzzy {fuzzy:.3g}: " + (info["why_not_solid"] or info["why_not_trusted"]))
+        if trusted is not None:
+            trusted[1].update(fuzzy_tried=list(tried), fuse_failures=list(why_cells))
+            progress(4, 4, "done")
+            return trusted
         cell_failure = "cell complex: " + "; ".join(why_cells)
     size = 4 * float(np.linalg.norm(points.max(0) - points.min(0))) + 4 * margin
     cuts = tangent_cuts(items, points, normals, 2 * support_distance)
@@ -643,7 +655,7 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
     return shape, info
 
 
-@node("reverse.brep", version="4", requires=("build123d",))
+@node("reverse.brep", version="5", requires=("build123d",))
 def brep(
     primitives: Primitives,
     samples: SurfaceSamples,

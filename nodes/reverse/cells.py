@@ -75,11 +75,19 @@ def make_cells(faces: list, fuzzy: float):
     return cells, origin
 
 
-def _oriented_triangles(face):
-    """(centroids, unit normals, areas) of a meshed face in its own orientation (REVERSED flips them)."""
+def _oriented_triangles(face, deflection=None):
+    """(centroids, unit normals, areas) of a meshed face in its own orientation (REVERSED flips them). A face
+    BRepMesh left without triangles because of dangling (open) wires is meshed again without them."""
     from OCP.TopAbs import TopAbs_REVERSED
 
     T = _brep.face_triangles(face)
+    if not len(T) and deflection is not None:
+        clean = drop_open_wires(face)
+        if clean is not face:
+            from OCP.BRepMesh import BRepMesh_IncrementalMesh
+
+            BRepMesh_IncrementalMesh(clean, deflection, False, 0.3, False)
+            T = _brep.face_triangles(clean)
     if not len(T):
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
     n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
@@ -103,7 +111,7 @@ def label_cells(cells, points, normals, support_distance, deflection):
         BRepMesh_IncrementalMesh(cell, deflection, False, 0.3, False)
         vol = 0.0
         for f in _subshapes(cell, "face"):
-            c, n, a = _oriented_triangles(f)
+            c, n, a = _oriented_triangles(f, deflection)
             vol += float((c * n).sum(1) @ a) / 3
             key = hash(f)
             ent = table.setdefault(key, {"face": f, "occ": [], "support": None, "area": float(a.sum())})
@@ -163,6 +171,31 @@ def _edge_keys(face):
     return out
 
 
+def drop_open_wires(face):
+    """``face`` without its open wires: a face grown past the part (a slot wall's margin inside the plate)
+    lies inside one cell, and MakerVolume drops it but leaves its edges on the faces it crossed as open,
+    dangling wires; BRepMesh then gives those faces no triangles (measured: slotted_plate_03, the top and
+    bottom planes, so the trust check saw 43 % of the samples covered by a solid covering them all). The
+    closed wires are kept as they are (same TShapes, so the edges stay shared with the neighbours)."""
+    from OCP.BRep import BRep_Builder, BRep_Tool
+    from OCP.TopoDS import TopoDS, TopoDS_Iterator
+
+    it, wires, open_ = TopoDS_Iterator(face), [], 0  # orientation and location composed: Builder.Add undoes both
+    while it.More():
+        w = it.Value()
+        if BRep_Tool.IsClosed_s(w):
+            wires.append(w)
+        else:
+            open_ += 1
+        it.Next()
+    if not open_ or not wires:
+        return face
+    new, b = TopoDS.Face(face.EmptyCopied()), BRep_Builder()
+    for w in wires:
+        b.Add(new, w)
+    return new
+
+
 def _shells_of(faces: list):
     """Faces that share their edges exactly, grouped into connected shells (BRep_Builder, no sewing);
     returns (shells, free edge count)."""
@@ -201,6 +234,49 @@ def _shells_of(faces: list):
     return shells, n_free
 
 
+MANIFOLD_FLIPS = 12  # at most this many small cells are relabelled to make the boundary manifold
+MANIFOLD_MAX_VOLUME = 0.02  # ... each under this share of the volume of all inside cells
+
+
+def _boundary_faces(inside, table):
+    used = {}
+    for key, ent in table.items():
+        ins = [f for ci, f in ent["occ"] if inside[ci]]
+        if len(ins) == 1 and sum(inside[ci] for ci, _ in ent["occ"]) == 1:
+            used[key] = ins[0]
+    return used
+
+
+def make_manifold(cells, inside, table):
+    """Relabel small cells until no edge of the boundary is shared by more than two of its faces: where
+    two inside cells touch only along an edge (a lens-shaped sliver at a tangent contact voted one way, its
+    neighbours across the edge the other), the boundary is non-manifold there and BRepCheck rejects the
+    solid (BRepCheck_InvalidMultiConnexity; measured: filleted_block_02, all faces valid, the solid not).
+    Each step flips the smallest cell on a non-manifold edge, if it is under MANIFOLD_MAX_VOLUME of the
+    inside volume. Returns (inside, number of flips)."""
+    inside = inside.copy()
+    vols = np.array([abs(_volume(c)) for c in cells])
+    flips = 0
+    for _ in range(MANIFOLD_FLIPS):
+        used = _boundary_faces(inside, table)
+        count, faces_of_edge = {}, {}
+        for key in used:
+            for e in set(_edge_keys(table[key]["face"])):
+                count[e] = count.get(e, 0) + 1
+                faces_of_edge.setdefault(e, []).append(key)
+        bad = [e for e, c in count.items() if c > 2]
+        if not bad:
+            break
+        cand = sorted({ci for e in bad for key in faces_of_edge[e] for ci, _ in table[key]["occ"]}, key=lambda c: vols[c])
+        limit = MANIFOLD_MAX_VOLUME * max(float(vols[inside].sum()), 1e-300)
+        cand = [c for c in cand if vols[c] < limit]
+        if not cand:
+            break
+        inside[cand[0]] = not inside[cand[0]]
+        flips += 1
+    return inside, flips
+
+
 def boundary_solid(cells, inside, table, tolerance):
     """The faces between inside and outside cells (as oriented in their inside cell; they share their edges
     exactly) as shells and solids; sewn at ``tolerance`` only when some edge is free. Returns (shape, free
@@ -211,13 +287,10 @@ def boundary_solid(cells, inside, table, tolerance):
     from OCP.BRepLib import BRepLib
     from OCP.TopoDS import TopoDS_Compound
 
-    used = {}
-    for key, ent in table.items():
-        ins = [f for ci, f in ent["occ"] if inside[ci]]
-        if len(ins) == 1 and sum(inside[ci] for ci, _ in ent["occ"]) == 1:
-            used[key] = ins[0]
+    used = _boundary_faces(inside, table)
     if not used:
         raise _brep.FuseFailed("no cell was labelled inside")
+    used = {k: drop_open_wires(f) for k, f in used.items()}
     shells, n_free = _shells_of(list(used.values()))
     if n_free:
         sew = BRepBuilderAPI_Sewing(tolerance)
@@ -314,6 +387,7 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
     box = _box_faces(lo, hi)
     cells, origin = make_cells(list(faces) + seals + box, fuzzy)
     inside, table, votes = label_cells(cells, points, normals, support_distance, max(margin / 8, 1e-6))
+    inside, n_flips = make_manifold(cells, inside, table)
     shape, n_free, n_shells, used = boundary_solid(cells, inside, table, tolerance)
     n_box = len(faces) + len(seals)
     box_area = sum(_brep._area(f) for k, f in used.items() if origin.get(k, -1) >= n_box)
@@ -351,7 +425,7 @@ def cell_brep(faces: list, items: list[dict], points, normals, *, support_distan
         "method": "cells", "is_solid": bool(is_solid), "is_valid": valid, "n_faces": len(types),
         "n_solids": len(solids), "n_cells": len(cells), "n_inside_cells": int(inside.sum()),
         "n_primitives": len(items), "primitives_used": len(prim_used),
-        "n_tangent_grown": n_grown, "n_leftover_faces": sum(1 for it in items if it.get("leftover")),
+        "n_tangent_grown": n_grown, "n_manifold_flips": n_flips, "n_leftover_faces": sum(1 for it in items if it.get("leftover")),
         "face_types": {t: int(c) for t, (c, _) in sorted(per_type.items())},
         "face_type_areas": {t: float(a) for t, (_, a) in sorted(per_type.items())},
         "surface_types": sorted(per_type), "fuzzy": fuzzy, "free_edges": int(n_free), "multiple_edges": 0,
@@ -478,7 +552,9 @@ def make_tangents_cross(items, points, normals, reach, delta):
     """Copies of ``items`` where each curved primitive that touches a plane (or a coaxial cylinder)
     tangentially is grown by ``delta`` past the contact (radius of a cylinder or sphere parallel to the
     plane, minor radius of a torus), so the two faces cross along two close curves instead of missing each
-    other by the fit error: the cells then close there. Returns (items, number grown)."""
+    other by the fit error: the cells then close there. Only a surface that reaches the plane within ``reach``
+    is grown: samples near each other at a step (a slot end below a pocket's far wall) are no contact, and
+    growing the cylinder to that wall cut the slot off (slotted_plate_03). Returns (items, number grown)."""
     from . import shapes
 
     out = [dict(it, params=dict(it["params"])) for it in items]
@@ -496,12 +572,12 @@ def make_tangents_cross(items, points, normals, reach, delta):
                 if abs(ax @ n) > 0.05:
                     continue
                 D = abs(n @ np.asarray(q["point"], float) + d)
-                if D > 0.5 * q["radius"] and q["radius"] < D + delta:
+                if D > 0.5 * q["radius"] and D - reach / 4 < q["radius"] < D + delta:
                     q["radius"] = float(D + delta)
                     grown += 1
             elif tc == "sphere":
                 D = abs(n @ np.asarray(q["center"], float) + d)
-                if D > 0.5 * q["radius"] and q["radius"] < D + delta:
+                if D > 0.5 * q["radius"] and D - reach / 4 < q["radius"] < D + delta:
                     q["radius"] = float(D + delta)
                     grown += 1
             else:
@@ -509,7 +585,7 @@ def make_tangents_cross(items, points, normals, reach, delta):
                 if abs(abs(ax @ n) - 1) > 0.003:
                     continue
                 D = abs(n @ np.asarray(q["center"], float) + d)
-                if D > 0.5 * q["minor_radius"] and q["minor_radius"] < D + delta:
+                if D > 0.5 * q["minor_radius"] and D - reach / 4 < q["minor_radius"] < D + delta:
                     q["minor_radius"] = float(D + delta)
                     grown += 1
     return out, grown
