@@ -4,9 +4,11 @@ path, in one process; with a profile of where the step goes. Writes benchmarks/r
     python benchmarks/fit_step.py           # gearbox, 30k Gaussians, 128², 2 compositing threads (issue 19)
     python benchmarks/fit_step.py --tiny    # seconds (CI smoke test); writes fit_step_tiny.md
 
-The step is ``benchmarks/fit.py``'s (``_step_scene`` / ``_step_runner``: the trainer's 3DGS loss, absgrad on,
-Adam, torch 1 thread). Legacy = ``nodes/render`` at ``benchmarks/support/legacy_raster.LEGACY_COMMIT``, run
-interleaved (ABBA) with today's on the same Gaussians and views. Reported per path: median wall ms of
+The scene is ``benchmarks/fit.py``'s ``_step_scene``; the step is ``_runner`` here (as ``trainer._fit``: rasterise
+with absgrad, the 3DGS loss, backward, Adam; torch 1 thread). Legacy = ``nodes/render`` at
+``benchmarks/support/legacy_raster.LEGACY_COMMIT`` with the step's torch side of then (autograd L1 + D-SSIM,
+``losses._photometric_autograd``, and torch's per-op Adam); today = the trainer's (``losses.photometric_loss``'s
+closed-form gradient, fused Adam). Both run interleaved (ABBA) on the same Gaussians and views. Reported per path: median wall ms of
 forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
 2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
 slowest worker (``threads.parallel_log``). The profile (1 thread, CPU ms per step) times every Warp launch
@@ -33,6 +35,8 @@ import fit as fit_bench  # noqa: E402  (benchmarks/fit.py: the step scene and ru
 import legacy_raster  # noqa: E402
 import warp as wp  # noqa: E402
 
+from splatbridge.nodes.fit import losses  # noqa: E402
+from splatbridge.nodes.fit.model import GROUPS, SplatModel  # noqa: E402
 from splatbridge.nodes.render import autograd as A  # noqa: E402
 from splatbridge.nodes.render import threads  # noqa: E402
 
@@ -45,6 +49,44 @@ def _today(*args, **kw):
     """Today's rasteriser as the trainer calls it in 3DGS mode without depth-normal consistency: the normal,
     median-depth and part-id outputs, which the loss does not read, are skipped (``extra_outputs=False``)."""
     return A.rasterize(*args, extra_outputs=False, **kw)
+
+
+LRS = {"means": 1.6e-4, "log_scales": 5e-3, "quats": 1e-3, "logit_opacities": 0.05, "sh_dc": 2.5e-3,
+       "sh_rest": 1.25e-4}
+LOSS = {"legacy": losses._photometric_autograd, "today": losses.photometric_loss}  # looked up per step (profile)
+
+
+def _runner(init, cams, gt, rast, path: str):
+    """A closure doing one fit step on its own SplatModel; returns (fwd, bwd, opt) wall seconds and the
+    process CPU seconds of the step. ``path`` "legacy": torch's per-op Adam and the autograd loss."""
+    model = SplatModel(init, 0, LRS, True)
+    if path == "legacy":
+        model.optimizer = torch.optim.Adam([{"params": [model.params[n]], "lr": LRS[n], "name": n} for n in GROUPS],
+                                           lr=0.0, eps=1e-15)
+    w2c = torch.tensor(cams.w2c, dtype=torch.float32)
+    intr = torch.tensor(np.stack([cams.fx, cams.fy, cams.cx, cams.cy], 1), dtype=torch.float32)
+    images = torch.from_numpy(np.ascontiguousarray(gt.rgb, np.float32))
+    bg = torch.zeros(3)
+    state = {"i": 0}
+
+    def step():
+        v = state["i"] % len(images)
+        state["i"] += 1
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        p = model.params
+        out = rast(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], model.sh, w2c[v], intr[v],
+                   cams.width, cams.height, sh_degree=0, background=bg, absgrad_accum=model.grad_accum)
+        loss = LOSS[path](out["rgb"], images[v], 0.2)
+        t1 = time.perf_counter()
+        loss.backward()
+        t2 = time.perf_counter()
+        model.optimizer.step()
+        model.optimizer.zero_grad(set_to_none=True)
+        t3 = time.perf_counter()
+        return t1 - t0, t2 - t1, t3 - t2, time.process_time() - c0
+
+    return step
 
 
 def _timed_runner(step, log):
@@ -66,7 +108,7 @@ def _profile(step, n_steps: int) -> dict[str, float]:
     """CPU ms per step by Warp kernel, radix sort, loss and Adam (1 thread: every launch on this thread)."""
     acc = collections.defaultdict(float)
     launch, sort = wp.launch, wp.utils.radix_sort_pairs
-    loss_fn, adam = fit_bench.photometric_loss, torch.optim.Adam.step
+    loss_fn, adam = LOSS["today"], torch.optim.Adam.step
 
     def timed(name, fn):
         def run(*a, **k):
@@ -84,7 +126,7 @@ def _profile(step, n_steps: int) -> dict[str, float]:
     fn_cls = A._RasterizeFn
     r_fwd, r_bwd = fn_cls.forward, fn_cls.backward
     wp.launch, wp.utils.radix_sort_pairs = w_launch, timed("radix sort (depth + tile)", sort)
-    fit_bench.photometric_loss = timed("loss forward (L1 + D-SSIM, torch)", loss_fn)
+    LOSS["today"] = timed("loss forward + its closed-form gradient (L1 + D-SSIM, torch)", loss_fn)
     torch.optim.Adam.step = timed("Adam (torch)", adam)
     fn_cls.forward = staticmethod(timed("rasteriser forward, all", r_fwd))
     fn_cls.backward = staticmethod(timed("rasteriser backward, all", r_bwd))
@@ -93,7 +135,7 @@ def _profile(step, n_steps: int) -> dict[str, float]:
             total += step()[3]
     finally:
         wp.launch, wp.utils.radix_sort_pairs = launch, sort
-        fit_bench.photometric_loss, torch.optim.Adam.step = loss_fn, adam
+        LOSS["today"], torch.optim.Adam.step = loss_fn, adam
         fn_cls.forward, fn_cls.backward = staticmethod(r_fwd), staticmethod(r_bwd)
     ms = {k: v / n_steps * 1e3 for k, v in acc.items()}
     r_all = ms.pop("rasteriser forward, all") + ms.pop("rasteriser backward, all")
@@ -123,9 +165,9 @@ def main(argv=None) -> int:
     old.set_threads(args.threads)
     load0 = os.getloadavg()[0]
     init, cams, gt = fit_bench._step_scene(dict(P))
-    runs = {"legacy": _timed_runner(fit_bench._step_runner(init, cams, gt, old.rasterize),
+    runs = {"legacy": _timed_runner(_runner(init, cams, gt, old.rasterize, "legacy"),
                                     getattr(old, "parallel_log", None)),
-            "today": _timed_runner(fit_bench._step_runner(init, cams, gt, _today), threads.parallel_log)}
+            "today": _timed_runner(_runner(init, cams, gt, _today, "today"), threads.parallel_log)}
     for _ in range(P["warm"]):
         for f in runs.values():
             f()
@@ -139,12 +181,13 @@ def main(argv=None) -> int:
     best = {k: float(np.min(np.asarray(v)[:, 3])) * 1e3 for k, v in res.items()}  # least disturbed step, CPU ms
 
     A.set_threads(1)
-    prof = _profile(fit_bench._step_runner(init, cams, gt, _today), P["profile_steps"])
+    prof = _profile(_runner(init, cams, gt, _today, "today"), P["profile_steps"])
     A.set_threads(args.threads)
 
     L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''})", "",
          f"Gearbox (`planetary_gearbox`), {len(init)} Gaussians (seed initialisation), {P['size']}², {P['views']} "
-         f"orbit views, SH degree 0, the trainer's 3DGS loss (0.8 L1 + 0.2 D-SSIM), absgrad on, Adam; "
+         f"orbit views, SH degree 0, the trainer's 3DGS loss (0.8 L1 + 0.2 D-SSIM), absgrad on, Adam (legacy: "
+         f"autograd loss and per-op Adam; today: closed-form loss gradient and fused Adam); "
          f"{args.threads} compositing threads, torch 1 thread (as in the fit). {P['reps']} steps per path, "
          f"interleaved ABBA after {P['warm']} warm-up steps; legacy = `nodes/render` at "
          f"{legacy_raster.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py). Load average {load0:.1f} → "

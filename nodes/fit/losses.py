@@ -80,11 +80,82 @@ def l1(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def photometric_loss(pred: torch.Tensor, target: torch.Tensor, lambda_dssim: float) -> torch.Tensor:
-    """3DGS image loss (1 - lambda) * L1 + lambda * (1 - SSIM), zero-padded SSIM as in INRIA's code."""
+    """3DGS image loss (1 - lambda) * L1 + lambda * (1 - SSIM), zero-padded SSIM as in INRIA's code.
+
+    (H, W, 3) images with lambda > 0 take ``_PhotometricFn`` (the same value, its gradient in closed form:
+    ~2x cheaper than autograd through the blurs); anything else the plain composition of ``l1`` and ``ssim``."""
+    if (lambda_dssim > 0 and pred.ndim == 3 and pred.shape[-1] == 3 and pred.shape == target.shape
+            and pred.dtype in (torch.float32, torch.float64) and target.dtype == pred.dtype
+            and not target.requires_grad and pred.device.type == "cpu"):
+        return _PhotometricFn.apply(pred, target, float(lambda_dssim))
+    return _photometric_autograd(pred, target, lambda_dssim)
+
+
+def _photometric_autograd(pred: torch.Tensor, target: torch.Tensor, lambda_dssim: float) -> torch.Tensor:
+    """``photometric_loss`` by plain autograd (the reference ``_PhotometricFn`` is tested against)."""
     loss = (1.0 - lambda_dssim) * l1(pred, target)
     if lambda_dssim > 0:
         loss = loss + lambda_dssim * (1.0 - ssim(pred, target, padding="zeros"))
     return loss
+
+
+_BANDS: dict[tuple, torch.Tensor] = {}
+
+
+def _band(n: int, dtype) -> torch.Tensor:
+    """(n, n) symmetric banded matrix of the zero-padded Gaussian blur along one axis: x @ M blurs rows.
+    One BLAS matmul per axis is ~5x faster on CPU than a depthwise conv2d over 15 channels."""
+    key = (n, dtype)
+    m = _BANDS.get(key)
+    if m is None:
+        taps = _gaussian_taps(dtype=torch.float64)
+        r = (len(taps) - 1) // 2
+        d = torch.arange(n)[:, None] - torch.arange(n)[None, :]
+        m = torch.where(d.abs() <= r, taps[(d + r).clamp(0, 2 * r)], torch.zeros((), dtype=torch.float64))
+        m = _BANDS[key] = m.to(dtype).contiguous()
+    return m
+
+
+def _blur_band(x: torch.Tensor) -> torch.Tensor:
+    """Zero-padded separable Gaussian blur of (..., H, W) by the banded matrices (symmetric: its own adjoint)."""
+    H, W = x.shape[-2:]
+    return _band(H, x.dtype) @ (x @ _band(W, x.dtype))
+
+
+class _PhotometricFn(torch.autograd.Function):
+    """(1 - λ)·L1 + λ·(1 - SSIM) of (H, W, 3) images (zero padding), with ∂/∂pred computed in the forward.
+
+    With μ = G a, P = G a², Q = G ab (G: the blur, self-adjoint with zero padding), σ_ab = Q − μ_a μ_b,
+    S = A1·A2 / (B1·B2), A1 = 2μ_aμ_b + C1, A2 = 2σ_ab + C2, B1 = μ_a² + μ_b² + C1, B2 = σ_aa + σ_bb + C2:
+    ∂S/∂Q = 2S/A2, ∂S/∂P = −S/B2, ∂S/∂μ_a = 2S(μ_b/A1 − μ_b/A2 − μ_a/B1 + μ_a/B2), and
+    ∂L/∂a = G(∂L/∂μ_a) + 2a·G(∂L/∂P) + b·G(∂L/∂Q) + (1 − λ)·sign(a − b)/n (as fused-ssim does)."""
+
+    @staticmethod
+    def forward(ctx, pred, target, lam):
+        a = pred.detach().permute(2, 0, 1)
+        b = target.detach().permute(2, 0, 1)
+        mu_a, mu_b, p_a, p_b, q = _blur_band(torch.stack([a, b, a * a, b * b, a * b])).unbind(0)
+        maa, mbb, mab = mu_a * mu_a, mu_b * mu_b, mu_a * mu_b
+        a1 = 2.0 * mab + SSIM_C1
+        a2 = 2.0 * (q - mab) + SSIM_C2
+        b1 = maa + mbb + SSIM_C1
+        b2 = (p_a - maa) + (p_b - mbb) + SSIM_C2
+        s = (a1 * a2) / (b1 * b2)
+        n = s.numel()
+        d = a - b
+        loss = (1.0 - lam) * d.abs().mean() + lam * (1.0 - s.mean())
+        if ctx.needs_input_grad[0]:
+            ks = (-lam / n) * s
+            g_m = 2.0 * ks * (mu_b / a1 - mu_b / a2 - mu_a / b1 + mu_a / b2)
+            gm, gp, gq = _blur_band(torch.stack([g_m, -ks / b2, 2.0 * ks / a2])).unbind(0)
+            grad = gm + 2.0 * a * gp + b * gq + ((1.0 - lam) / n) * torch.sign(d)
+            ctx.save_for_backward(grad.permute(1, 2, 0))
+        return loss
+
+    @staticmethod
+    def backward(ctx, g_out):
+        (grad,) = ctx.saved_tensors
+        return g_out * grad, None, None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -35,6 +35,33 @@ def test_photometric_loss_zero_for_identical_images():
     assert float(losses.photometric_loss(img, img, 0.2)) == pytest.approx(0.0, abs=1e-6)
 
 
+def test_closed_form_photometric_gradient_matches_autograd_and_differences():
+    # issue 19: the trainer's L1 + D-SSIM takes _PhotometricFn (banded-matrix blurs, gradient in closed form);
+    # value and gradient against plain autograd through the conv2d blurs (float64, non-square, with exact
+    # zeros in a − b), a central difference on one pixel, and float32 within rounding
+    rng = np.random.default_rng(1)
+    a = rng.random((21, 26, 3))
+    b = np.clip(a + 0.1 * rng.standard_normal(a.shape), 0, 1)
+    b[3:6, 4:9] = a[3:6, 4:9]
+    grads, vals = [], []
+    for fn in (losses.photometric_loss, losses._photometric_autograd):
+        ta = torch.tensor(a, requires_grad=True)
+        v = fn(ta, torch.tensor(b), 0.2)
+        v.backward()
+        vals.append(float(v.detach()))
+        grads.append(ta.grad)
+    assert vals[0] == pytest.approx(vals[1], abs=1e-14)
+    torch.testing.assert_close(grads[0], grads[1], rtol=1e-9, atol=1e-14)
+    h = 1e-6
+    e = np.zeros_like(a)
+    e[10, 12, 1] = h
+    f = lambda x: float(losses._photometric_autograd(torch.tensor(x), torch.tensor(b), 0.2))  # noqa: E731
+    assert float(grads[0][10, 12, 1]) == pytest.approx((f(a + e) - f(a - e)) / (2 * h), rel=1e-5)
+    t32 = torch.tensor(a, dtype=torch.float32, requires_grad=True)
+    losses.photometric_loss(t32, torch.tensor(b, dtype=torch.float32), 0.2).backward()
+    torch.testing.assert_close(t32.grad.double(), grads[1], rtol=1e-4, atol=1e-4 * float(grads[1].abs().max()))
+
+
 def _plane_depth(n_world, d0, w2c, K, H, W):
     """Camera-z depth of the plane n.x = d0 seen by the camera (analytic ray-plane intersection)."""
     fx, fy, cx, cy = K
