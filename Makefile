@@ -68,8 +68,9 @@ lock: $(TOOLS)/bin/pip-compile
 test-latest:
 	rm -rf $(LATEST)
 	$(PYTHON) -m venv $(LATEST)
-	$(LATEST)/bin/pip install --quiet torch==2.13.0
-	$(LATEST)/bin/pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
+	$(LATEST)/bin/pip install --quiet -r requirements/torch-cpu.in
+	# -c keeps torch on the CPU wheel: an eager upgrade otherwise swaps in PyPI's newest torch, a CUDA build of GBs
+	$(LATEST)/bin/pip install --quiet --upgrade --upgrade-strategy eager -c requirements/torch-cpu.in -e '.[test]'
 	$(LATEST)/bin/pip freeze --exclude-editable > $(LATEST)/versions.txt
 	@echo "newest versions: $(LATEST)/versions.txt (diff against $(LOCK) to see what moved)"
 	$(LATEST)/bin/python -m pytest $(PYTEST_ARGS)
