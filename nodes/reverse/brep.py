@@ -248,8 +248,9 @@ CELL_MAX_UNSUPPORTED = 0.25  # a cell solid with more of its area away from the 
 # the tuning half of benchmarks/reverse.py: the faces pinched at near-tangent contacts (BRepCheck: intersecting
 # wires) depend on both
 CELL_MIN_COVER = 0.9  # ... or when its surface lies near fewer of the samples than this share
-# (3x, 10x and a growth of 0.3 were tried there too and gave no further trusted solid)
-CELL_TRIES = ((1.0, None), (0.1, None))  # (fuzzy / tolerance, tangent growth)
+# (v4, on the tuning half: 3x and 10x gave no further trusted solid)
+# a growth of 0.3: slotted_plate_03 at 12000 samples (the closed-solid test) leaks at both smaller growths
+CELL_TRIES = ((1.0, None), (0.1, None), (1.0, 0.3))  # (fuzzy / tolerance, tangent growth)
 # a trusted cell solid covering at least this share of the samples ends the tries; one covering less is kept and
 # the remaining tries run, the best cover winning (slotted_plate_03: fuzzy 1x dropped a pocket-end cylinder and
 # filled the pocket, cover 0.950; fuzzy 0.1x cut it, cover 1.000)

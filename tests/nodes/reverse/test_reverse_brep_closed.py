@@ -18,7 +18,8 @@ from splatbridge.nodes.reverse.primitives import primitives
 SEED = 20261217  # benchmarks/reverse.py HELDOUT_SEED; only tuning-half indices below
 
 
-@pytest.fixture(scope="module", params=[1, 5])  # countersunk plate (cones, holes), revolved profile (torus, cones)
+@pytest.fixture(scope="module", params=[1, 3, 5])  # countersunk plate (cones, holes), slotted plate (tangent
+# slot ends, a pocket crossing the slots: reverse.brep v4 gave no solid), revolved profile (torus, cones)
 def part(request):
     name, solid, _ = generate_part(SEED, request.param)
     mesh = tessellate(CadModel([solid], [name], [[0.6, 0.6, 0.6]], name=name))
