@@ -162,3 +162,50 @@ class _PhotometricFn(torch.autograd.Function):
         (grad,) = ctx.saved_tensors
         return g_out * grad, None, None
 
+
+# ---------------------------------------------------------------------------------------------
+# regularisers on the Gaussians themselves
+
+
+def opacity_entropy(logit_opacities: torch.Tensor) -> torch.Tensor:
+    """Mean binary entropy of the opacities (nats): pushes each splat to fully opaque or transparent,
+    so pruning removes the ones that only haze the surface."""
+    o = torch.sigmoid(logit_opacities).clamp(1e-6, 1 - 1e-6)
+    return -(o * torch.log(o) + (1 - o) * torch.log(1 - o)).mean()
+
+
+def flatness(log_scales: torch.Tensor, extent: float) -> torch.Tensor:
+    """Mean smallest standard deviation over the scene extent: flattens ellipsoids into surface discs
+    (the normal axis is the shortest one), the seed's fix for "Gaussians thick across the surface"."""
+    return torch.exp(log_scales).min(dim=1).values.mean() / extent
+
+
+def depth_normal_consistency(depth: torch.Tensor, normal: torch.Tensor, alpha: torch.Tensor,
+                             w2c: torch.Tensor, intrinsics: torch.Tensor) -> torch.Tensor:
+    """2DGS-style consistency 1 - <n_rendered, n_from_depth>, alpha-weighted, over interior pixels.
+
+    depth : (H, W) expected camera-z depth; normal : (H, W, 3) world-frame rendered normal;
+    alpha : (H, W); w2c (4, 4) OpenCV; intrinsics (4,) fx fy cx cy. The normal from depth is the cross
+    product of the finite differences of the back-projected points, turned into the world frame and
+    flipped to face the camera. Gradients flow through whichever inputs carry them.
+    """
+    H, W = depth.shape
+    fx, fy, cx, cy = intrinsics
+    v, u = torch.meshgrid(torch.arange(H, dtype=depth.dtype) + 0.5, torch.arange(W, dtype=depth.dtype) + 0.5,
+                          indexing="ij")
+    pts = torch.stack([(u - cx) / fx * depth, (v - cy) / fy * depth, depth], dim=-1)  # camera frame
+    dx = pts[1:-1, 2:] - pts[1:-1, :-2]
+    dy = pts[2:, 1:-1] - pts[:-2, 1:-1]
+    n_cam = torch.linalg.cross(dx, dy, dim=-1)
+    n_cam = n_cam / n_cam.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    # face the camera: camera looks along +z, so a visible surface normal has negative z
+    n_cam = torch.where(n_cam[..., 2:3] > 0, -n_cam, n_cam)
+    R = w2c[:3, :3]
+    n_world = n_cam @ R  # R^T n  (row vectors)
+    n_r = normal[1:-1, 1:-1]
+    n_r = n_r / n_r.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    # only where the pixel and its four neighbours are covered (no depth cliffs against the background)
+    cov = (alpha > 0.5).to(depth.dtype)
+    m = cov[1:-1, 1:-1] * cov[1:-1, 2:] * cov[1:-1, :-2] * cov[2:, 1:-1] * cov[:-2, 1:-1]
+    w = alpha[1:-1, 1:-1] * m
+    return ((1.0 - (n_r * n_world).sum(-1)) * w).sum() / w.sum().clamp_min(1.0)
