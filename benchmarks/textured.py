@@ -169,7 +169,7 @@ def assets(d: Path, only: list[str] | None = None) -> dict[str, Path]:
     return {k: f() for k, f in zip(NAMES, makers) if not only or k.split()[0] in only}
 
 
-def run_asset(path: Path, P: dict, fit: bool) -> dict:
+def run_asset(path: Path, P: dict, fit: bool, antialiased: bool = False) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MeshReadWarning)
@@ -179,18 +179,19 @@ def run_asset(path: Path, P: dict, fit: bool) -> dict:
     init = from_samples(samples, sh_degree=0)
     unlit = render_mesh(mesh, cams, light="none", supersample=2)
     lit = render_mesh(mesh, cams, light="fixed", supersample=2)
-    pred0 = render_gaussians(init, cams)
+    aa = dict(antialiased=True) if antialiased else {}
+    pred0 = render_gaussians(init, cams, **aa)
     s0 = images(pred0, unlit, mask=True).values
     grey = from_samples(type(samples)(samples.points, samples.normals, samples.part_id, samples.face_id, samples.spacing,
                                       None, samples.part_names, samples.units, samples.frame), sh_degree=0)
-    sg = images(render_gaussians(grey, cams), unlit, mask=True).values
+    sg = images(render_gaussians(grey, cams, **aa), unlit, mask=True).values
     out = {"faces": len(mesh.faces), "texture": "x".join(map(str, mesh.textures[0].shape[1::-1])) if mesh.textured else "-",
            "init_masked": s0["psnr_masked"], "init_psnr": s0["psnr"], "grey_masked": sg["psnr_masked"]}
     if fit:
         cfg = FitConfig(iterations=P["iterations"], test_every=P["test_every"], sh_degree=0,
-                        densify_from=P["densify_from"], densify_every=P["densify_every"], seed=SEED)
+                        densify_from=P["densify_from"], densify_every=P["densify_every"], seed=SEED, **aa)
         res = fit_gaussians(init, cams, lit, mesh, cfg)
-        s1 = images(render_gaussians(res.gaussians, cams), lit, mask=True, test_every=P["test_every"]).values
+        s1 = images(render_gaussians(res.gaussians, cams, **aa), lit, mask=True, test_every=P["test_every"]).values
         out.update(fit_psnr=s1["psnr"], fit_masked=s1["psnr_masked"], fit_ssim=s1["ssim"], fit_train=s1["psnr_train"],
                    n_fitted=len(res.gaussians))
     out["seconds"] = time.perf_counter() - t0
@@ -198,10 +199,11 @@ def run_asset(path: Path, P: dict, fit: bool) -> dict:
     return out
 
 
-def _table(rows: dict, P: dict, fit: bool, tiny: bool, cmd: str = "") -> str:
+def _table(rows: dict, P: dict, fit: bool, tiny: bool, cmd: str = "", antialiased: bool = False) -> str:
     lines = ["## Textured assets (benchmarks/textured.py)", "",
              f"`python benchmarks/textured.py{' --tiny' if tiny else ''}{cmd}`: mesh.load -> sample.poisson_disk (n={P['n']}, "
-             f"seed {SEED}) -> gaussians.from_samples (SH 0) -> render.gaussians, {P['views']} orbit views at "
+             f"seed {SEED}) -> gaussians.from_samples (SH 0) -> render.gaussians{' (antialiased)' if antialiased else ''}, "
+             f"{P['views']} orbit views at "
              f"{P['size']}², targets from render.mesh with 2×2 supersampling. *Init* = the initial Gaussians against "
              "unlit (albedo) renders, masked PSNR (target alpha ≥ 0.5), every view; *grey* = the same Gaussians "
              "without colour (the pipeline before issue 23). *Fit* = fit.gaussians with "
@@ -236,6 +238,8 @@ def main(argv=None) -> int:
                     "(densification every iterations/7.5 steps, as 200 of 1500)")
     ap.add_argument("--n", type=int, default=None, help="samples instead of 20000")
     ap.add_argument("--size", type=int, default=None, help="image size instead of 128")
+    ap.add_argument("--antialiased", action="store_true", help="render.gaussians / fit.gaussians antialiased=true "
+                    "(opacity compensation of the 0.3 px² low-pass, as graphs/textured_asset.yaml)")
     ap.add_argument("--assets", nargs="+", default=None, help="first words of the asset names to run (bunny globe "
                     "crate can truck duck); default all")
     a = ap.parse_args(argv)
@@ -246,21 +250,25 @@ def main(argv=None) -> int:
                  densify_every=max(a.iterations * 2 // 15, 1))
     out = a.out or ROOT / "benchmarks/results" / ("fit_tiny.md" if a.tiny else "fit.md")
     cmd = "".join(f" --{k} {getattr(a, k)}" for k in ("iterations", "n", "size") if getattr(a, k)) + (" --no-fit" if a.no_fit else "")
-    key = json.dumps({**P, "fit": not a.no_fit}, sort_keys=True)
+    cmd += " --antialiased" if a.antialiased else ""
+    # rows without antialiasing keep their old keys
+    key = json.dumps({**P, "fit": not a.no_fit, **({"antialiased": True} if a.antialiased else {})}, sort_keys=True)
     store = json.loads(ROWS.read_text()) if ROWS.exists() and not a.tiny else {}
     kept = store.get(key, {})
     with tempfile.TemporaryDirectory(prefix="sb-textured-") as tmp:
         only = a.assets or (["bunny", "globe", "crate", "can"] if a.tiny else None)  # --tiny: suite time as before
         for name, path in assets(Path(tmp), only).items():
-            kept[name] = run_asset(path, P, fit=not a.no_fit)
+            kept[name] = run_asset(path, P, fit=not a.no_fit, antialiased=a.antialiased)
             print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in kept[name].items()}, flush=True)
-            if not a.tiny:
-                store[key] = kept
+            if not a.tiny:  # re-read: another run may have stored rows meanwhile
+                store = json.loads(ROWS.read_text()) if ROWS.exists() else {}
+                store.setdefault(key, {})[name] = kept[name]
+                kept = {**store[key]}
                 ROWS.write_text(json.dumps(store, indent=1, sort_keys=True) + "\n")
     rows = {k: kept[k] for k in NAMES if k in kept}
     if a.assets:
         cmd += " --assets <one at a time>"
-    text = _table(rows, P, not a.no_fit, a.tiny, cmd)
+    text = _table(rows, P, not a.no_fit, a.tiny, cmd, a.antialiased)
     write_section(out, MARK, text)
     print(text)
     return 0
