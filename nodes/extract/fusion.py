@@ -43,6 +43,7 @@ def _integrate_kernel(
     trunc: float,
     depth_trunc: float,
     alpha_min: float,
+    free_space: float,
     offset: int,
 ):
     tid = wp.tid() + offset
@@ -72,7 +73,7 @@ def _integrate_kernel(
     if alpha[py, px] < alpha_min:
         return
     sdf = d - z
-    if sdf < -trunc:
+    if sdf < -trunc or sdf > free_space:
         return
     val = wp.min(1.0, sdf / trunc)
     vid = b * 512 + l
@@ -212,12 +213,16 @@ def integrate(
     depth_trunc: float = float("inf"),
     alpha_min: float = 0.5,
     threads: int = 2,
+    free_space_voxels: float | None = None,
 ) -> BrickVolume:
     """Fuse depth maps into a sparse TSDF over the box [bbox_min, bbox_max] (padded by the truncation).
 
     depths : (C, H, W) float32 camera-z depth (0 = no sample); alphas : (C, H, W) float32 or None
     w2c : (C, 4, 4) OpenCV world->camera; intrinsics : (C, 4) [fx, fy, cx, cy] pixels
     threads : Warp CPU launches are single-threaded; voxel ranges are split over this many threads.
+    free_space_voxels : a view updates voxels at most this far (voxels) in front of its depth sample; None =
+        all the way to the camera (space carving, Curless & Levoy). A bound (Voxblox without voxel carving)
+        keeps a view that sees through a patchy fit from marking the inside of the part as free space.
     """
     depths, alphas, w2c, intrinsics = _check_views(depths, alphas, w2c, intrinsics)
     if not voxel_size > 0:
@@ -242,6 +247,7 @@ def integrate(
     threads = max(1, min(int(threads), 8))
     wp_origin = wp.vec3(*origin.astype(np.float32))
     dt = float(min(depth_trunc, 3.0e38))
+    free = 3.0e38 if free_space_voxels is None else float(free_space_voxels) * float(voxel_size)
     for c in range(C):
         ids = view_bricks[c]
         if not len(ids):
@@ -251,7 +257,7 @@ def integrate(
                 float(voxel_size), wp.array(depths[c], dtype=wp.float32, device=device),
                 wp.array(alphas[c], dtype=wp.float32, device=device),
                 wp.mat44(*w2c[c].astype(np.float32).reshape(-1)), wp.vec4(*intrinsics[c].astype(np.float32)),
-                W, H, trunc, dt, float(alpha_min)]
+                W, H, trunc, dt, float(alpha_min), free]
         # a view's bricks are distinct, so threads over disjoint brick ranges never write the same voxel
         bounds = (np.linspace(0, len(ids), threads + 1).astype(np.int64)) * BRICK_VOXELS
 
@@ -372,38 +378,51 @@ def unseen_points(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, w2
 
 
 def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, radius: np.ndarray,
-                     chunk: int = 512) -> BrickVolume:
-    """Add oriented points to a TSDF as their own signed distances: each voxel within ``vol.trunc`` of a
-    point along its normal and within ``radius`` of it across (the point's disk, thickened by the
-    truncation) gets ``clamp(n·(x - p) / trunc, -1, 1)`` with weight 1, averaged with what the views gave.
-    Bricks the views never touched are allocated. For surfaces no camera sees (the bore of a bent pipe).
+                     chunk: int = 512, *, band: float | None = None, weights: np.ndarray | float = 1.0) -> BrickVolume:
+    """Add oriented points to a TSDF as their own signed distances: each voxel within ``band`` (default
+    ``vol.trunc``) of a point along its normal and within ``radius`` of it across (the point's disk,
+    thickened by the band) gets ``clamp(n·(x - p) / trunc, -1, 1)`` with weight ``weights`` (per point, or
+    one number), averaged with what the views gave. Bricks the views never touched are allocated. For
+    surfaces no camera sees (the bore of a bent pipe). A band narrower than the truncation keeps a disk from
+    writing across a gap narrower than the truncation (gear teeth).
 
     points, normals : (K, 3) world, unit outward normals; radius : (K,) scene units.
     """
     if not len(points):
         return vol
     vs, trunc, origin, dims = vol.voxel_size, vol.trunc, vol.origin, vol.dims
+    band = trunc if band is None else min(float(band), trunc)
+    if not band > 0:
+        raise InputError(f"TSDF fusion: point band must be > 0, got {band}")
     nb = dims // BRICK
-    reach = np.maximum(trunc, np.asarray(radius, np.float64))
-    k = int(np.ceil(reach.max() / vs))
-    g = np.arange(-k, k + 1)
-    offs = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    keys_l, vals_l = [], []
-    for s in range(0, len(points), chunk):
-        p, n, r = points[s:s + chunk], normals[s:s + chunk], radius[s:s + chunk]
-        q0 = np.floor((p - origin) / vs + 0.5).astype(np.int64)
-        q = q0[:, None, :] + offs[None]  # (k, O, 3) voxel indices
-        d = (origin + q * vs) - p[:, None, :]
-        sd = np.einsum("koi,ki->ko", d, n)
-        tang = np.linalg.norm(d - sd[..., None] * n[:, None, :], axis=2)
-        ok = (np.abs(sd) <= trunc) & (tang <= r[:, None]) & np.all((q >= 0) & (q < dims), axis=2)
-        q = q[ok]
-        keys_l.append((q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2])
-        vals_l.append(np.clip(sd[ok] / trunc, -1.0, 1.0))
-    keys, vals = np.concatenate(keys_l), np.concatenate(vals_l)
+    points, normals = np.asarray(points, np.float64), np.asarray(normals, np.float64)
+    radius = np.asarray(radius, np.float64)
+    wts = np.broadcast_to(np.asarray(weights, np.float64), radius.shape)
+    # points grouped by the voxel reach of their disk, so one large disk does not widen every point's stencil
+    kk = np.ceil(np.maximum(band, radius) / vs).astype(np.int64)
+    keys_l, vals_l, wts_l = [], [], []
+    for k in np.unique(kk):
+        g = np.arange(-k, k + 1)
+        offs = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+        idx = np.flatnonzero(kk == k)
+        step = max(1, chunk * 729 // len(offs))  # ~chunk points of a 9³ stencil per batch
+        for s in range(0, len(idx), step):
+            j = idx[s:s + step]
+            p, n, r = points[j], normals[j], radius[j]
+            q0 = np.floor((p - origin) / vs + 0.5).astype(np.int64)
+            q = q0[:, None, :] + offs[None]  # (k, O, 3) voxel indices
+            d = (origin + q * vs) - p[:, None, :]
+            sd = np.einsum("koi,ki->ko", d, n)
+            tang = np.linalg.norm(d - sd[..., None] * n[:, None, :], axis=2)
+            ok = (np.abs(sd) <= band) & (tang <= r[:, None]) & np.all((q >= 0) & (q < dims), axis=2)
+            qq = q[ok]
+            keys_l.append((qq[:, 0] * dims[1] + qq[:, 1]) * dims[2] + qq[:, 2])
+            vals_l.append(np.clip(sd[ok] / trunc, -1.0, 1.0))
+            wts_l.append(np.broadcast_to(wts[j][:, None], ok.shape)[ok])
+    keys, vals, ww = np.concatenate(keys_l), np.concatenate(vals_l), np.concatenate(wts_l)
     uk, inv = np.unique(keys, return_inverse=True)
-    ssum = np.bincount(inv, vals)
-    cnt = np.bincount(inv).astype(np.float64)
+    ssum = np.bincount(inv, vals * ww)
+    cnt = np.bincount(inv, ww)
     q = np.stack([uk // (dims[1] * dims[2]), (uk // dims[2]) % dims[1], uk % dims[2]], 1)
     b, loc = q // BRICK, q % BRICK
     bkey = (b[:, 0] * nb[1] + b[:, 1]) * nb[2] + b[:, 2]

@@ -54,13 +54,14 @@ def unseen_disks(gaussians: Gaussians, depth, alpha, w2c, intrinsics, *, trunc: 
 
 def fuse_to_mesh(depth, alpha, w2c, intrinsics, lo, hi, *, voxel: float, sdf_trunc_voxels: float,
                  depth_trunc: float | None, alpha_min: float, keep_components: int, threads: int = 2,
-                 disks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
+                 disks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                 free_space_voxels: float | None = None):
     """Integrate (+ oriented ``disks`` no view saw) + marching cubes + keep the largest components;
     returns (V, F, BrickVolume)."""
     vol = fusion.integrate(depth, w2c, intrinsics, bbox_min=lo, bbox_max=hi, voxel_size=voxel, alphas=alpha,
                            sdf_trunc_voxels=sdf_trunc_voxels,
                            depth_trunc=float("inf") if depth_trunc is None else depth_trunc,
-                           alpha_min=alpha_min, threads=threads)
+                           alpha_min=alpha_min, threads=threads, free_space_voxels=free_space_voxels)
     if disks is not None and len(disks[0]):
         vol = fusion.integrate_points(vol, *disks)
     V, F = fusion.extract_surface(vol)
@@ -86,6 +87,10 @@ def tsdf(
     keep_components: Annotated[int, Field(ge=0, description="keep this many largest connected components (2DGS: 50); 0 = all")] = 50,
     fill_unseen: Annotated[bool, Field(description="integrate opaque Gaussians that no view observes as "
                                        "oriented disks (surfaces outside every camera's line of sight)")] = True,
+    free_space_voxels: Annotated[float | None, Field(gt=0, description="a view marks voxels as free space at most "
+                                 "this many voxels in front of its depth; None = all the way to the camera. A bound "
+                                 "stops views that see through a patchy fit from carving the part's inside "
+                                 "(photos_to_cad: 2)")] = None,
 ) -> Mesh:
     """Render depth + alpha per camera, fuse into a sparse bricked TSDF with Warp, marching cubes at 0.
 
@@ -106,7 +111,7 @@ def tsdf(
                          voxel=voxel, alpha_min=alpha_min) if fill_unseen else None
     V, F, _ = fuse_to_mesh(maps.depth, maps.alpha, maps.w2c, maps.intrinsics, lo, hi, voxel=voxel,
                            sdf_trunc_voxels=sdf_trunc_voxels, depth_trunc=depth_trunc, alpha_min=alpha_min,
-                           keep_components=keep_components, disks=disks)
+                           keep_components=keep_components, disks=disks, free_space_voxels=free_space_voxels)
     return mesh_from(V, F, gaussians, op, f"no zero crossing in the TSDF (voxel {voxel:.4g}, "
                      f"{int((maps.alpha >= alpha_min).sum())} pixels with alpha >= {alpha_min}); "
                      "check that the cameras see the Gaussians and that alpha_min / depth_trunc are not too strict")
