@@ -151,6 +151,42 @@ def _profile(step, n_steps: int) -> dict[str, float]:
     return out
 
 
+def _torch_side(init, gt, reps: int) -> dict[str, tuple[float, float]]:
+    """(legacy, today) CPU ms of the step's torch side alone, interleaved in this process: loss forward +
+    backward on a target image of the scene (the prediction: a blurred, shifted copy), and one Adam step
+    over the scene's parameters with random gradients."""
+    img = torch.from_numpy(np.ascontiguousarray(gt.rgb[0], np.float32))
+    pred0 = (0.8 * torch.roll(img, (1, 2), (0, 1)) + 0.1).contiguous()
+    models = {k: SplatModel(init, 0, LRS, True) for k in ("legacy", "today")}
+    m = models["legacy"]
+    m.optimizer = torch.optim.Adam([{"params": [m.params[n]], "lr": LRS[n], "name": n} for n in GROUPS], lr=0.0,
+                                   eps=1e-15)
+    gen = torch.Generator().manual_seed(0)
+    for m in models.values():
+        for p in m.params.values():
+            p.grad = torch.randn(p.shape, generator=gen)
+
+    def loss_once(k):
+        p = pred0.clone().requires_grad_(True)
+        LOSS[k](p, img, 0.2).backward()
+
+    lk, ak = f"loss fwd + bwd ({img.shape[0]}²)", f"Adam step ({len(init)} Gaussians)"
+    out = {lk: {}, ak: {}}
+    for k in ("legacy", "today"):
+        loss_once(k)
+        models[k].optimizer.step()
+    t = {key: {k: [] for k in models} for key in out}
+    for i in range(reps):
+        for k in (("legacy", "today") if i % 2 == 0 else ("today", "legacy")):
+            c = time.process_time()
+            loss_once(k)
+            t[lk][k].append(time.process_time() - c)
+            c = time.process_time()
+            models[k].optimizer.step()
+            t[ak][k].append(time.process_time() - c)
+    return {key: (float(np.median(v["legacy"])) * 1e3, float(np.median(v["today"])) * 1e3) for key, v in t.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
@@ -182,6 +218,7 @@ def main(argv=None) -> int:
 
     A.set_threads(1)
     prof = _profile(_runner(init, cams, gt, _today, "today"), P["profile_steps"])
+    side = _torch_side(init, gt, 4 * P["reps"])
     A.set_threads(args.threads)
 
     L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''})", "",
@@ -212,6 +249,11 @@ def main(argv=None) -> int:
           f"{med['legacy'][3]:.0f} s ({best['legacy']:.0f} s) before issue 19, spread over 2 cores where the "
           "compositing and projection run in parallel (the idle estimate), plus density control, evaluations "
           "and I/O.", ""]
+    L += ["The torch side alone (CPU ms, median of interleaved calls in this process; legacy: autograd through "
+          "the conv2d blurs and torch's per-op Adam; today: `losses.photometric_loss`'s closed-form gradient with "
+          "banded-matrix blurs and the fused Adam):", "", "| part | legacy | today | ratio |", "|---|---|---|---|"]
+    L += [f"| {k} | {a:.2f} | {b:.2f} | {a / b:.2f}× |" for k, (a, b) in side.items()]
+    L += [""]
     L += ["Where a step goes (today, 1 thread, CPU ms per step, "
           f"mean of {P['profile_steps']} steps):", "", "| part | CPU ms |", "|---|---|"]
     L += [f"| {k} | {v:.2f} |" for k, v in prof.items()]
