@@ -255,6 +255,10 @@ CELL_TRIES = ((1.0, None), (0.1, None), (1.0, 0.3))  # (fuzzy / tolerance, tange
 # the remaining tries run, the best cover winning (slotted_plate_03: fuzzy 1x dropped a pocket-end cylinder and
 # filled the pocket, cover 0.950; fuzzy 0.1x cut it, cover 1.000)
 CELL_GOOD_COVER = 0.99
+# when no try gives a trusted solid, one more runs without the primitive of the largest RMS, if that is over this
+# many times the median RMS (floor: 1e-3 support distances); tuning half at 30000 samples: filleted_block_10's one
+# cone (RMS 0.043, the planes 0.000) spans a chamfer strip and a corner triangle and leaks; without it: cover 0.999
+CELL_DROP_RMS = 10.0
 
 
 _FUSE_CPU = threading.local()  # .spent: CPU seconds of this thread's budgeted (forked) fuses so far
@@ -583,6 +587,30 @@ def assemble(items: list[dict], points: np.ndarray, normals: np.ndarray, *, marg
                 if off <= 2 * CELL_MAX_UNSUPPORTED and cover >= CELL_MIN_COVER and cell_result is None:
                     cell_result = (shape, info)
             why_cells.append(f"fuzzy {fuzzy:.3g}: " + (info["why_not_solid"] or info["why_not_trusted"]))
+        rms = [float(it.get("rms") or 0.0) for it in items]
+        worst = int(np.argmax(rms))
+        if trusted is None and len(items) > 3 and rms[worst] > CELL_DROP_RMS * max(float(np.median(rms)), 1e-3 * support_distance):
+            # one more try without the worst-fitting primitive (its samples become leftover faces): a curved
+            # primitive stretched over flat faces (a cone over a chamfer strip and a corner) does not close them
+            sub = [k for k in range(len(items)) if k != worst]
+            progress(1, 4, f"building cells without primitive {worst} ({items[worst]['type']}, RMS {rms[worst]:.3g})")
+            tried.append(tolerance)
+            try:
+                shape, info = _cells.cell_brep_forked(cpu_budget_s, [faces[k] for k in sub], [items[k] for k in sub],
+                                                      points, normals, support_distance=support_distance,
+                                                      tolerance=tolerance, fuzzy=tolerance, margin=margin)
+                off = info["unsupported_area"] / max(info["area"], 1e-300)
+                if info["is_solid"] and off <= CELL_MAX_UNSUPPORTED and info["sample_cover"] >= CELL_MIN_COVER:
+                    info.update(tangent_cuts=0, cell_tries=len(tried), tangent_growth=_cells.TANGENT_GROWTH,
+                                dropped_primitives=[{"primitive": worst, "type": items[worst]["type"],
+                                                     "n_inliers": len(items[worst]["inliers"]),
+                                                     "why": f"cell complex without it (RMS {rms[worst]:.3g}, "
+                                                            f"{CELL_DROP_RMS:g}x over the median or the floor)"}])
+                    trusted = (shape, info)
+                else:
+                    why_cells.append(f"without primitive {worst}: " + (info["why_not_solid"] or "not trusted"))
+            except FuseFailed as exc:
+                why_cells.append(f"without primitive {worst}: {exc}")
         if trusted is not None:
             trusted[1].update(fuzzy_tried=list(tried), fuse_failures=list(why_cells))
             progress(4, 4, "done")
