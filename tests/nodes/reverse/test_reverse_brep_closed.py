@@ -70,3 +70,38 @@ def test_cell_vote_labels_a_box_from_its_samples():
     assert b.info["is_solid"] and b.info["n_inside_cells"] == 1 and b.info["n_faces"] == 6, b.info
     assert b.info["volume"] == pytest.approx(40 * 30 * 20, rel=1e-3)
     assert b.info["area"] == pytest.approx(2 * (40 * 30 + 40 * 20 + 30 * 20), rel=1e-3)
+
+
+def test_no_trusted_cell_try_retries_without_the_worst_fitting_primitive(monkeypatch):
+    """When every cell try is untrusted (here: made so for the tries holding a bogus 7th primitive, a copy of a
+    box plane with 1000x the others' RMS), one more try runs without the primitive of the largest RMS; its
+    solid is the box, and info names the primitive dropped."""
+    import build123d as bd
+
+    from splatbridge.artifacts import Primitives
+    from splatbridge.nodes.reverse import brep as brep_mod
+    from splatbridge.nodes.reverse import cells as cells_mod
+
+    box = bd.Box(40, 30, 20)
+    mesh = tessellate(CadModel([box], ["box"], [[0.6, 0.6, 0.6]], name="box"))
+    samples = mesh_samples(mesh, n=4000, seed=0)
+    prim = primitives(samples, seed=0)
+    assert len(prim.items) == 6
+    bogus = dict(prim.items[0], rms=1000 * max(it["rms"] for it in prim.items) + 1.0)
+    items = list(prim.items) + [bogus]
+    real, seen = cells_mod.cell_brep_forked, []
+
+    def forked(budget, faces, its, *a, **kw):
+        shape, info = real(budget, faces, its, *a, **kw)
+        seen.append(len(its))
+        if len(its) == 7:
+            info = dict(info, sample_cover=0.0)  # untrusted
+        return shape, info
+
+    monkeypatch.setattr(cells_mod, "cell_brep_forked", forked)
+    b = brep(Primitives(items, n_points=prim.n_points, leftover=prim.leftover), samples)
+    assert seen == [7] * len(brep_mod.CELL_TRIES) + [6]
+    assert b.info["method"] == "cells" and b.info["is_solid"], b.info
+    (d,) = b.info["dropped_primitives"]
+    assert d["primitive"] == 6 and d["type"] == "plane"
+    assert b.info["volume"] == pytest.approx(40 * 30 * 20, rel=1e-3)
