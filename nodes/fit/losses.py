@@ -135,25 +135,56 @@ class _PhotometricFn(torch.autograd.Function):
     @staticmethod
     def forward(ctx, pred, target, lam):
         H, W, C = pred.shape
+        dt = pred.dtype
         a = pred.detach().permute(0, 2, 1)  # (H, 3, W): rows outermost, so both blur passes are single GEMMs
         b = target.detach().permute(0, 2, 1)
-        blurred = _blur_band(torch.stack([a, b, a * a, b * b, a * b], 1).reshape(H, 5 * C, W))
-        mu_a, mu_b, p_a, p_b, q = blurred.reshape(H, 5, C, W).unbind(1)
-        maa, mbb, mab = mu_a * mu_a, mu_b * mu_b, mu_a * mu_b
-        a1 = 2.0 * mab + SSIM_C1
-        a2 = 2.0 * (q - mab) + SSIM_C2
-        b1 = maa + mbb + SSIM_C1
-        b2 = (p_a - maa) + (p_b - mbb) + SSIM_C2
-        s = (a1 * a2) / (b1 * b2)
+        st = torch.empty(H, 5, C, W, dtype=dt)  # a, b, a², b², ab (in-place ops below: fewer temporaries)
+        st[:, 0] = a
+        st[:, 1] = b
+        torch.mul(a, a, out=st[:, 2])
+        torch.mul(b, b, out=st[:, 3])
+        torch.mul(a, b, out=st[:, 4])
+        mu_a, mu_b, p_a, p_b, q = _blur_band(st.view(H, 5 * C, W)).view(H, 5, C, W).unbind(1)
+        mab = mu_a * mu_b
+        maa = mu_a * mu_a
+        mbb = mu_b * mu_b
+        a1 = mab * 2.0
+        a1 += SSIM_C1
+        a2 = q - mab
+        a2 *= 2.0
+        a2 += SSIM_C2
+        b1 = maa + mbb
+        b1 += SSIM_C1
+        b2 = p_a - maa
+        b2 += p_b
+        b2 -= mbb
+        b2 += SSIM_C2
+        s = (a1 * a2).div_(b1 * b2)
         n = s.numel()
         d = a - b
         loss = (1.0 - lam) * d.abs().mean() + lam * (1.0 - s.mean())
         if ctx.needs_input_grad[0]:
-            ks = (-lam / n) * s
-            g_m = 2.0 * ks * (mu_b / a1 - mu_b / a2 - mu_a / b1 + mu_a / b2)
-            g3 = _blur_band(torch.stack([g_m, -ks / b2, 2.0 * ks / a2], 1).reshape(H, 3 * C, W))
-            gm, gp, gq = g3.reshape(H, 3, C, W).unbind(1)
-            grad = gm + 2.0 * a * gp + b * gq + ((1.0 - lam) / n) * torch.sign(d)
+            ks = s.mul_(-lam / n)  # s is not needed after the mean
+            g = torch.empty(H, 3, C, W, dtype=dt)  # ∂L/∂μ_a, ∂L/∂(G a²), ∂L/∂(G ab)
+            t_b2 = torch.div(ks, b2, out=g[:, 1])
+            t_a2 = torch.div(ks, a2, out=g[:, 2])
+            g_m = ks / a1
+            g_m -= t_a2
+            g_m *= mu_b
+            x = ks / b1
+            torch.sub(t_b2, x, out=x)
+            x *= mu_a
+            g_m += x
+            g_m *= 2.0
+            g[:, 0] = g_m
+            g[:, 1].neg_()
+            g[:, 2].mul_(2.0)
+            gm, gp, gq = _blur_band(g.view(H, 3 * C, W)).view(H, 3, C, W).unbind(1)
+            grad = a * 2.0
+            grad *= gp
+            grad.addcmul_(b, gq)
+            grad += gm
+            grad.add_(torch.sign(d), alpha=(1.0 - lam) / n)
             ctx.save_for_backward(grad.permute(0, 2, 1))
         return loss
 
