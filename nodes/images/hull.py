@@ -12,7 +12,7 @@ Optionally the surface under a known support plane (``floor``) is moved onto it.
 from __future__ import annotations
 
 import dataclasses
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
@@ -21,6 +21,30 @@ from splatbridge import InputError, node
 from splatbridge.artifacts import Mesh, RenderSet
 
 MASK_INSIDE = 0.5  # a pixel is inside the object when its mask >= this (as gaussians.from_masks)
+# floor="sfm": the support plane is the densest height band of the SfM points (a textured mat under the part
+# carries most of them: 80 % on the benchmark captures), band = this fraction of the points' horizontal extent
+PLANE_BAND = 0.01
+PLANE_MIN_SHARE = 0.2  # ... holding at least this share of the points, else there is no plane to trust
+PLANE_MAX_BELOW = 0.05  # ... and with at most this share below it (the top of a large part is no support plane)
+
+
+def support_plane(points: np.ndarray, op: str = "images.crop_to_hull") -> float:
+    """Height (z, the frame's up) of the support plane under a capture: the median z of the points in the
+    most populated height band (``PLANE_BAND`` x their horizontal extent), sfm.colmap's frame being z up."""
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(p) < 10:
+        raise InputError(f"{op}: floor='sfm' needs SfM points; got {len(p)}")
+    z = p[:, 2]
+    band = max(PLANE_BAND * float(np.ptp(p[:, :2], axis=0).max()), 1e-12)
+    h, edges = np.histogram(z, bins=max(1, int(np.ceil(np.ptp(z) / band))))
+    k = int(np.argmax(h))
+    inl = np.abs(z - 0.5 * (edges[k] + edges[k + 1])) <= band
+    below = (z < 0.5 * (edges[k] + edges[k + 1]) - band).mean()
+    if inl.sum() < PLANE_MIN_SHARE * len(z) or below > PLANE_MAX_BELOW:
+        raise InputError(f"{op}: floor='sfm' found no support plane in the {len(z)} SfM points (the densest "
+                         f"height band holds {int(inl.sum())}, {100 * below:.0f} % lie below it); photograph the part "
+                         "on a textured mat, or give floor as a number")
+    return float(np.median(z[inl]))
 
 
 def _dilated_masks(masks: np.ndarray, px: float) -> np.ndarray:
@@ -68,7 +92,7 @@ def crop_faces(mesh: Mesh, keep: np.ndarray) -> Mesh:
     return dataclasses.replace(mesh, vertices=mesh.vertices[used], faces=remap[F], **per_vertex, **per_face)
 
 
-@node("images.crop_to_hull", version="2")
+@node("images.crop_to_hull", version="3")
 def crop_to_hull(
     mesh: Mesh,
     images: RenderSet,
@@ -79,9 +103,11 @@ def crop_to_hull(
                                     "least this many views (1 = the visual hull)")] = 1,
     keep_components: Annotated[int, Field(ge=0, description="then keep this many largest connected "
                                           "components; 0 = all (photos_to_cad drops small ones by area next)")] = 0,
-    floor: Annotated[float | None, Field(description="height (+z, scene units) of the plane the object stands "
-                                         "on, e.g. a turntable: vertices below it are moved onto it, so the "
-                                         "never-seen bottom closes flat there; None = no such plane")] = None,
+    floor: Annotated[float | Literal["sfm", "auto"] | None, Field(description="height (+z, scene units) of the "
+                                         "plane the object stands on, e.g. a turntable: vertices below it are moved onto "
+                                         "it, so the never-seen bottom closes flat there; 'sfm' = the mat plane of the SfM "
+                                         "points (images from sfm.colmap; an error without one); 'auto' = that plane when "
+                                         "the images carry SfM points and they show one, else none; None = no plane")] = None,
 ) -> Mesh:
     """Remove the faces of ``mesh`` with a vertex outside the visual hull of ``images``' masks
     (RenderSet.mask, else alpha, >= 0.5, dilated by ``dilate_px``) seen by ``images.cameras``; then keep
@@ -97,6 +123,20 @@ def crop_to_hull(
         raise InputError(f"{op}: 'images' has {len(images)} views but its cameras {len(images.cameras)}")
     if len(mesh.faces) == 0:
         raise InputError(f"{op}: 'mesh' has no faces")
+    if floor in ("sfm", "auto"):
+        pts = images.extras.get("sfm_points") if images.extras else None
+        if pts is None and floor == "sfm":
+            raise InputError(f"{op}: floor='sfm' needs 'images' from sfm.colmap (extras['sfm_points']); these "
+                             "images carry no SfM points: give floor as a number, 'auto' or null")
+        if pts is None:
+            floor = None
+        elif floor == "sfm":
+            floor = support_plane(pts, op)
+        else:
+            try:
+                floor = support_plane(pts, op)
+            except InputError:
+                floor = None
     out = outside_hull(np.asarray(mesh.vertices, np.float64), images, dilate_px, min_views)
     keep = ~out[mesh.faces].any(axis=1)
     if not keep.any():

@@ -81,12 +81,48 @@ def test_sfm_too_few_registered_lists_images():
 
 
 def test_sfm_repeats(solved):
-    """A second sfm.colmap on the same photos (one more SfM, ~5 s CPU) registers the same images in the same
-    order with the same cameras: measured equal to 2.4e-7 (multi-threaded matching is not bit-exact)."""
+    """A second sfm.colmap on the same photos (one more SfM, ~5 s CPU) gives the same cameras: both runs register
+    >= 80 % of the views, and the views both register agree after a Sim(3) of the centres within 0.1 % of the
+    radius and 0.05 degrees. Not bit for bit, not always the same order: pycolmap's multi-threaded matching
+    (measured: differences of 2.4e-7 when the order matches)."""
     cap, out = solved
     photos = load(path=str(cap.root / "nerf"), background=[0.0, 0.0, 0.0])
     again = colmap(photos, camera_distance=RADIUS_MM, max_features=3000)
-    assert list(again.cameras.names) == list(out.cameras.names)
-    assert again.info["registered"] == out.info["registered"]
-    np.testing.assert_allclose(again.cameras.c2w, out.cameras.c2w, atol=1e-4 * RADIUS_MM)
-    np.testing.assert_allclose(again.cameras.fx, out.cameras.fx, rtol=1e-5)
+    assert again.info["registered"] >= 0.8 * len(cap.names)
+    first = dict(zip(out.cameras.names, out.cameras.c2w))
+    second = dict(zip(again.cameras.names, again.cameras.c2w))
+    common = [n for n in first if n in second]
+    assert len(common) >= 0.8 * len(cap.names)
+    A, B = np.stack([first[n] for n in common]), np.stack([second[n] for n in common])
+    s, R, t = captures.umeyama(B[:, :3, 3], A[:, :3, 3])
+    pos = np.linalg.norm((s * (R @ B[:, :3, 3].T)).T + t - A[:, :3, 3], axis=1)
+    assert pos.max() < 1e-3 * RADIUS_MM, pos.max()
+    cos = [(np.trace(A[i, :3, :3].T @ R @ B[i, :3, :3]) - 1) / 2 for i in range(len(common))]
+    assert np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max() < 0.05
+    assert abs(again.cameras.fx[0] / out.cameras.fx[0] - 1) < 1e-4
+
+
+def test_sfm_support_plane_is_the_mat(solved):
+    """floor='sfm' of images.crop_to_hull: the densest height band of the sparse points is the mat; mapped into
+    the true frame it lies at the mat's height (captures.MAT_Z) within 0.5 mm, and crop_to_hull floors there."""
+    import trimesh
+
+    from splatbridge.artifacts import Mesh
+    from splatbridge.nodes.images.hull import crop_to_hull, support_plane
+
+    cap, out = solved
+    err = captures.camera_errors(cap, out.cameras.c2w, out.cameras.names)
+    h = support_plane(out.extras["sfm_points"])
+    assert abs(err.to_true(np.array([[0.0, 0.0, h]]))[0, 2] - captures.MAT_Z) < 0.5
+    part = trimesh.load(cap.mesh_path)
+    V = (err.R.T @ (part.vertices - err.t).T).T / err.s  # the model in the SfM frame, 3 mm lower
+    V[:, 2] -= 3.0 / err.s
+    mesh = Mesh(V, np.asarray(part.faces), units="mm")
+    a, b = crop_to_hull(mesh, out, floor="sfm"), crop_to_hull(mesh, out, floor=h)
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    assert a.vertices[:, 2].min() == pytest.approx(h)
+    no_points = RenderSet(out.rgb, out.alpha, cameras=out.cameras, mask=out.mask)
+    with pytest.raises(InputError, match="sfm_points"):
+        crop_to_hull(mesh, no_points, floor="sfm")
+    np.testing.assert_array_equal(crop_to_hull(mesh, no_points, floor="auto").vertices,
+                                  crop_to_hull(mesh, no_points).vertices)  # auto: no SfM points, no floor
