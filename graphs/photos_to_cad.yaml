@@ -1,6 +1,6 @@
 name: photos_to_cad
 description: "Photos → CAD (seed §4.1): a capture folder (NeRF-synthetic transforms*.json + RGBA photos, or COLMAP sparse/0 + images/) → cameras (the capture's own, or sfm.colmap with params.cameras=sfm) → visual-hull Gaussians → fit to the masked photos (held-out views never trained on) → TSDF mesh (free space bounded to 2 voxels in front of each depth, so views that see through a patchy fit do not carve the part's inside) → crop to the masks' visual hull → repair → primitives → B-rep STEP → metrics and HTML report."
-params: {path: tests/data/captures/bracket64/nerf, cameras: photos, background: [0.0, 0.0, 0.0], iterations: 2000, test_every: 8, hull: 128, resolution: 256, rn: 20000, floor: null}
+params: {path: tests/data/captures/bracket64/nerf, cameras: photos, background: [0.0, 0.0, 0.0], iterations: 2000, test_every: 8, hull: 128, resolution: 256, rn: 20000, floor: auto}
 nodes:
   photos:     {op: images.load, params: {path: "${params.path}", background: "${params.background}"}}
   sfm:        {op: sfm.colmap, inputs: {images: photos}}

@@ -14,7 +14,7 @@ nodes:
   images:   {op: evaluate.images, inputs: {pred: pred, target: "${params.cameras}"}, params: {test_every: "${params.test_every}"}}
   tsdf:     {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}", mode: 3dgs, fill_unseen: false, render_scale: 1.0,
                                                                            free_space_voxels: 2.0, sdf_trunc_voxels: 3.0}}
-  surface:  {op: images.crop_to_hull, inputs: {mesh: tsdf, images: "${params.cameras}"}}
+  surface:  {op: images.crop_to_hull, inputs: {mesh: tsdf, images: "${params.cameras}"}, params: {floor: auto}}
   diagnosis: {op: diagnose.mesh, inputs: {mesh: surface}}
 outputs: [images, diagnosis]
 hydra:
