@@ -377,6 +377,27 @@ def unseen_points(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, w2
     return ~seen
 
 
+def observed_counts(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, w2c: np.ndarray,
+                    intrinsics: np.ndarray, tol: float, alpha_min: float = 0.5) -> np.ndarray:
+    """(N,) int: how many views observe each point, i.e. hold a depth sample within ``tol`` (camera z) of
+    it at the pixel it projects to (arguments as ``unseen_points``)."""
+    P = np.asarray(points, np.float64)
+    count = np.zeros(len(P), np.int64)
+    C, H, W = depths.shape
+    for c in range(C):
+        x = P @ w2c[c, :3, :3].T + w2c[c, :3, 3]
+        z = x[:, 2]
+        fx, fy, cx, cy = intrinsics[c]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.floor(fx * x[:, 0] / z + cx).astype(np.int64, copy=False)
+            v = np.floor(fy * x[:, 1] / z + cy).astype(np.int64, copy=False)
+        i = np.flatnonzero((z > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H))
+        d = depths[c, v[i], u[i]]
+        hit = (d > 0) & (alphas[c, v[i], u[i]] >= alpha_min) & (np.abs(d - z[i]) <= tol)
+        count[i[hit]] += 1
+    return count
+
+
 def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, radius: np.ndarray,
                      chunk: int = 512, *, band: float | None = None, weights: np.ndarray | float = 1.0) -> BrickVolume:
     """Add oriented points to a TSDF as their own signed distances: each voxel within ``band`` (default
@@ -394,13 +415,28 @@ def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, 
     band = trunc if band is None else min(float(band), trunc)
     if not band > 0:
         raise InputError(f"TSDF fusion: point band must be > 0, got {band}")
-    nb = dims // BRICK
     points, normals = np.asarray(points, np.float64), np.asarray(normals, np.float64)
     radius = np.asarray(radius, np.float64)
     wts = np.broadcast_to(np.asarray(weights, np.float64), radius.shape)
-    # points grouped by the voxel reach of their disk, so one large disk does not widen every point's stencil
-    kk = np.ceil(np.maximum(band, radius) / vs).astype(np.int64)
     keys_l, vals_l, wts_l = [], [], []
+    for j, q in _stencil_voxels(vol, points, np.maximum(band, radius), chunk):
+        p, n, r = points[j], normals[j], radius[j]
+        d = (origin + q * vs) - p[:, None, :]
+        sd = np.einsum("koi,ki->ko", d, n)
+        tang = np.linalg.norm(d - sd[..., None] * n[:, None, :], axis=2)
+        ok = (np.abs(sd) <= band) & (tang <= r[:, None]) & np.all((q >= 0) & (q < dims), axis=2)
+        qq = q[ok]
+        keys_l.append((qq[:, 0] * dims[1] + qq[:, 1]) * dims[2] + qq[:, 2])
+        vals_l.append(np.clip(sd[ok] / trunc, -1.0, 1.0))
+        wts_l.append(np.broadcast_to(wts[j][:, None], ok.shape)[ok])
+    return _accumulate(vol, np.concatenate(keys_l), np.concatenate(vals_l), np.concatenate(wts_l))
+
+
+def _stencil_voxels(vol: BrickVolume, points: np.ndarray, reach: np.ndarray, chunk: int = 512):
+    """Yield (point indices j, (len(j), O, 3) voxel indices) of the cube of voxels within ``reach`` of each
+    point, points grouped by their stencil size (one large reach does not widen every point's stencil)."""
+    vs, origin = vol.voxel_size, vol.origin
+    kk = np.ceil(reach / vs).astype(np.int64)
     for k in np.unique(kk):
         g = np.arange(-k, k + 1)
         offs = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
@@ -408,21 +444,18 @@ def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, 
         step = max(1, chunk * 729 // len(offs))  # ~chunk points of a 9³ stencil per batch
         for s in range(0, len(idx), step):
             j = idx[s:s + step]
-            p, n, r = points[j], normals[j], radius[j]
-            q0 = np.floor((p - origin) / vs + 0.5).astype(np.int64)
-            q = q0[:, None, :] + offs[None]  # (k, O, 3) voxel indices
-            d = (origin + q * vs) - p[:, None, :]
-            sd = np.einsum("koi,ki->ko", d, n)
-            tang = np.linalg.norm(d - sd[..., None] * n[:, None, :], axis=2)
-            ok = (np.abs(sd) <= band) & (tang <= r[:, None]) & np.all((q >= 0) & (q < dims), axis=2)
-            qq = q[ok]
-            keys_l.append((qq[:, 0] * dims[1] + qq[:, 1]) * dims[2] + qq[:, 2])
-            vals_l.append(np.clip(sd[ok] / trunc, -1.0, 1.0))
-            wts_l.append(np.broadcast_to(wts[j][:, None], ok.shape)[ok])
-    keys, vals, ww = np.concatenate(keys_l), np.concatenate(vals_l), np.concatenate(wts_l)
+            q0 = np.floor((points[j] - origin) / vs + 0.5).astype(np.int64)
+            yield j, q0[:, None, :] + offs[None]
+
+
+def _accumulate(vol: BrickVolume, keys: np.ndarray, vals: np.ndarray, wts: np.ndarray) -> BrickVolume:
+    """Weighted running mean of ``vals`` (tsdf units) into the voxels of flat grid index ``keys``
+    (x * dims[1] * dims[2] + y * dims[2] + z); allocates the bricks the views never touched."""
+    dims = vol.dims
+    nb = dims // BRICK
     uk, inv = np.unique(keys, return_inverse=True)
-    ssum = np.bincount(inv, vals * ww)
-    cnt = np.bincount(inv, ww)
+    ssum = np.bincount(inv, vals * wts)
+    cnt = np.bincount(inv, wts)
     q = np.stack([uk // (dims[1] * dims[2]), (uk // dims[2]) % dims[1], uk % dims[2]], 1)
     b, loc = q // BRICK, q % BRICK
     bkey = (b[:, 0] * nb[1] + b[:, 1]) * nb[2] + b[:, 2]
@@ -443,3 +476,49 @@ def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, 
     vol.tsdf[bi, loc[:, 0], loc[:, 1], loc[:, 2]] = ((t * w + ssum) / (w + cnt)).astype(np.float32)
     vol.weight[bi, loc[:, 0], loc[:, 1], loc[:, 2]] = (w + cnt).astype(np.float32)
     return vol
+
+
+def integrate_nearest(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, radius: np.ndarray, *,
+                      band: float | None = None, weights: np.ndarray | float = 1.0, k: int = 4) -> BrickVolume:
+    """Add oriented points to a TSDF as the signed distance to their nearest points (Hoppe et al. 1992):
+    each voxel gets the mean of ``n_i·(x - p_i)`` over its ``k`` nearest points, weighted by
+    ``exp(-(|x - p_i| / radius_i)²)``, kept where the nearest point's disk (``radius`` across, ``band``
+    along its normal, default ``vol.trunc``) covers it and the mean is within ``band``; clamped to the
+    truncation, with the nearest point's weight ``weights``.
+
+    Unlike ``integrate_points`` (every disk covering a voxel votes with its own plane), a voxel past an
+    edge reads the face it is nearest to, so disks do not grow fins beyond sharp edges and one voxel gets
+    one value however many disks overlap it. points, normals : (K, 3) world, unit outward; radius : (K,).
+    """
+    from scipy.spatial import cKDTree
+
+    if not len(points):
+        return vol
+    vs, trunc, origin, dims = vol.voxel_size, vol.trunc, vol.origin, vol.dims
+    band = trunc if band is None else min(float(band), trunc)
+    if not band > 0:
+        raise InputError(f"TSDF fusion: point band must be > 0, got {band}")
+    if k < 1:
+        raise InputError(f"TSDF fusion: nearest points k must be >= 1, got {k}")
+    points, normals = np.asarray(points, np.float64), np.asarray(normals, np.float64)
+    radius = np.asarray(radius, np.float64)
+    wts = np.broadcast_to(np.asarray(weights, np.float64), radius.shape)
+    reach = np.maximum(band, radius)
+    keys_l = []
+    for _, q in _stencil_voxels(vol, points, reach):
+        q = q.reshape(-1, 3)
+        q = q[np.all((q >= 0) & (q < dims), axis=1)]
+        keys_l.append(np.unique((q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]))
+    keys = np.unique(np.concatenate(keys_l))
+    q = np.stack([keys // (dims[1] * dims[2]), (keys // dims[2]) % dims[1], keys % dims[2]], 1)
+    x = origin + q * vs
+    k = min(int(k), len(points))
+    dist, idx = cKDTree(points).query(x, k=k, workers=2)
+    dist, idx = dist.reshape(len(x), k), idx.reshape(len(x), k)
+    sdk = np.einsum("ikj,ikj->ik", x[:, None, :] - points[idx], normals[idx])
+    w = np.exp(-(dist / np.maximum(radius[idx], 1e-12)) ** 2)
+    sd = (sdk * w).sum(1) / np.maximum(w.sum(1), 1e-300)
+    d0 = x - points[idx[:, 0]]  # the nearest point's disk must cover the voxel (no planes past its rim)
+    tang = np.linalg.norm(d0 - sdk[:, :1] * normals[idx[:, 0]], axis=1)
+    ok = (tang <= radius[idx[:, 0]]) & (np.abs(sd) <= band)
+    return _accumulate(vol, keys[ok], np.clip(sd[ok] / trunc, -1.0, 1.0), wts[idx[ok, 0]])

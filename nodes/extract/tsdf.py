@@ -38,12 +38,19 @@ def voxel_size_for(lo: np.ndarray, hi: np.ndarray, voxel_size: float | None, res
 
 
 def unseen_disks(gaussians: Gaussians, depth, alpha, w2c, intrinsics, *, trunc: float, voxel: float,
-                 alpha_min: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(points, normals, radii) of the opaque Gaussians no view observes (``fusion.unseen_points`` at the
-    truncation distance). normal = the Gaussian's shortest axis as its rotation orients it (gaussians.
+                 alpha_min: float, max_views: int = 0, tol: float | None = None,
+                 min_opacity: float = UNSEEN_MIN_OPACITY) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points, normals, radii) of the Gaussians with opacity >= ``min_opacity`` that at most ``max_views``
+    depth maps observe (a sample within ``tol``, default the truncation, of the centre's camera z: ``fusion.
+    observed_counts``). normal = the Gaussian's shortest axis as its rotation orients it (gaussians.
     from_samples: the sample's outward normal; fitting rotates it continuously); radius = 2 tangent σ."""
-    keep = np.flatnonzero(opacities(gaussians) >= UNSEEN_MIN_OPACITY)
-    un = keep[fusion.unseen_points(gaussians.means[keep], depth, alpha, w2c, intrinsics, trunc, alpha_min)]
+    keep = np.flatnonzero(opacities(gaussians) >= min_opacity)
+    tol = trunc if tol is None else tol
+    if max_views == 0 and tol == trunc:  # extract.tsdf v3's selection, same arithmetic
+        un = keep[fusion.unseen_points(gaussians.means[keep], depth, alpha, w2c, intrinsics, trunc, alpha_min)]
+    else:
+        counts = fusion.observed_counts(gaussians.means[keep], depth, alpha, w2c, intrinsics, tol, alpha_min)
+        un = keep[counts <= max_views]
     if not len(un):
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
     n = shortest_axes(gaussians)[0][un]
@@ -55,21 +62,26 @@ def unseen_disks(gaussians: Gaussians, depth, alpha, w2c, intrinsics, *, trunc: 
 def fuse_to_mesh(depth, alpha, w2c, intrinsics, lo, hi, *, voxel: float, sdf_trunc_voxels: float,
                  depth_trunc: float | None, alpha_min: float, keep_components: int, threads: int = 2,
                  disks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-                 free_space_voxels: float | None = None):
-    """Integrate (+ oriented ``disks`` no view saw) + marching cubes + keep the largest components;
-    returns (V, F, BrickVolume)."""
+                 free_space_voxels: float | None = None, disk_sdf: str = "disks", disk_weight: float = 1.0,
+                 disk_band: float | None = None):
+    """Integrate (+ oriented ``disks`` no view saw, ``disk_sdf`` "disks": ``fusion.integrate_points``,
+    "nearest": ``fusion.integrate_nearest``, with weight ``disk_weight`` and band ``disk_band`` scene units)
+    + marching cubes + keep the largest components; returns (V, F, BrickVolume)."""
     vol = fusion.integrate(depth, w2c, intrinsics, bbox_min=lo, bbox_max=hi, voxel_size=voxel, alphas=alpha,
                            sdf_trunc_voxels=sdf_trunc_voxels,
                            depth_trunc=float("inf") if depth_trunc is None else depth_trunc,
                            alpha_min=alpha_min, threads=threads, free_space_voxels=free_space_voxels)
     if disks is not None and len(disks[0]):
-        vol = fusion.integrate_points(vol, *disks)
+        if disk_sdf == "nearest":
+            vol = fusion.integrate_nearest(vol, *disks, band=disk_band, weights=disk_weight)
+        else:
+            vol = fusion.integrate_points(vol, *disks, band=disk_band, weights=disk_weight)
     V, F = fusion.extract_surface(vol)
     V, F = keep_largest(V, F, keep_components)
     return V, F, vol
 
 
-@node("extract.tsdf", version="3", requires=("warp-lang", "scikit-image"))
+@node("extract.tsdf", version="4", requires=("warp-lang", "scikit-image"))
 def tsdf(
     gaussians: Gaussians,
     cameras: Cameras,
@@ -91,6 +103,21 @@ def tsdf(
                                  "this many voxels in front of its depth; None = all the way to the camera. A bound "
                                  "stops views that see through a patchy fit from carving the part's inside "
                                  "(photos_to_cad: 2)")] = None,
+    unseen_views: Annotated[int, Field(ge=0, description="fill_unseen: Gaussians that at most this many depth maps "
+                                       "observe count as unseen (0 = only those no view sees; the bridge: 5, grazing views of gear flanks)")] = 0,
+    seen_tol_voxels: Annotated[float | None, Field(gt=0, description="fill_unseen: a view observes a Gaussian when its "
+                                                   "depth lies within this many voxels of the centre's; None = the truncation")] = None,
+    unseen_min_opacity: Annotated[float, Field(ge=0, le=1, description="fill_unseen: only Gaussians at least this "
+                                               "opaque become disks")] = UNSEEN_MIN_OPACITY,
+    unseen_sdf: Annotated[Literal["disks", "nearest"], Field(description="fill_unseen: 'disks' = every disk covering a "
+                          "voxel votes with its own plane; 'nearest' = a voxel takes the planes of its 4 nearest "
+                          "disks (Hoppe 1992: no fins past sharp edges)")] = "disks",
+    unseen_weight: Annotated[float, Field(gt=0, description="fill_unseen: weight of one disk's vote, in views")] = 1.0,
+    unseen_band_voxels: Annotated[float | None, Field(gt=0, description="fill_unseen: disks write voxels at most this "
+                                                      "many voxels off their plane; None = the truncation (a narrower "
+                                                      "band keeps a disk out of gaps thinner than the truncation)")] = None,
+    antialiased: Annotated[bool, Field(description="render the depth maps with the antialiased rasteriser (3dgs; "
+                                       "for Gaussians fitted with fit.gaussians antialiased=true)")] = False,
 ) -> Mesh:
     """Render depth + alpha per camera, fuse into a sparse bricked TSDF with Warp, marching cubes at 0.
 
@@ -106,12 +133,19 @@ def tsdf(
     check_gaussians(gaussians, cameras, op)
     lo, hi = scene_box(gaussians)
     voxel = voxel_size_for(lo, hi, voxel_size, resolution, op)
-    maps = render_maps(gaussians, cameras, depth=depth, op=op, mode=mode, scale=render_scale)
+    if antialiased and mode != "3dgs":
+        raise InputError(f"{op}: antialiased=true applies to mode '3dgs' (the rasteriser's EWA opacity "
+                         f"compensation), got mode {mode!r}")
+    maps = render_maps(gaussians, cameras, depth=depth, op=op, mode=mode, scale=render_scale, antialiased=antialiased)
     disks = unseen_disks(gaussians, maps.depth, maps.alpha, maps.w2c, maps.intrinsics, trunc=sdf_trunc_voxels * voxel,
-                         voxel=voxel, alpha_min=alpha_min) if fill_unseen else None
+                         voxel=voxel, alpha_min=alpha_min, max_views=unseen_views,
+                         tol=None if seen_tol_voxels is None else seen_tol_voxels * voxel,
+                         min_opacity=unseen_min_opacity) if fill_unseen else None
     V, F, _ = fuse_to_mesh(maps.depth, maps.alpha, maps.w2c, maps.intrinsics, lo, hi, voxel=voxel,
                            sdf_trunc_voxels=sdf_trunc_voxels, depth_trunc=depth_trunc, alpha_min=alpha_min,
-                           keep_components=keep_components, disks=disks, free_space_voxels=free_space_voxels)
+                           keep_components=keep_components, disks=disks, free_space_voxels=free_space_voxels,
+                           disk_sdf=unseen_sdf, disk_weight=unseen_weight,
+                           disk_band=None if unseen_band_voxels is None else unseen_band_voxels * voxel)
     return mesh_from(V, F, gaussians, op, f"no zero crossing in the TSDF (voxel {voxel:.4g}, "
                      f"{int((maps.alpha >= alpha_min).sum())} pixels with alpha >= {alpha_min}); "
                      "check that the cameras see the Gaussians and that alpha_min / depth_trunc are not too strict")

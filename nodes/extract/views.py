@@ -41,13 +41,15 @@ def check_gaussians(gaussians: Gaussians, cameras: Cameras | None, op: str) -> N
 
 
 def render_maps(gaussians: Gaussians, cameras: Cameras, *, depth: str = "median", normals: bool = False,
-                op: str = "extract", mode: str = "3dgs", scale: float = 1.0) -> ViewMaps:
+                op: str = "extract", mode: str = "3dgs", scale: float = 1.0, antialiased: bool = False) -> ViewMaps:
     """Render depth (+ alpha, optional normals) of every camera with the Warp rasteriser, one view at a time.
 
     mode: the rasteriser's mode ("3dgs": a Gaussian's depth is its centre's z; "surfel": the z of the
     ray's intersection with the disk spanned by its two largest axes, so tilted flat Gaussians carry no
     centre-depth bias). scale: render at round(scale x width) x round(scale x height) pixels with the
     intrinsics scaled alike (same cameras, finer depth samples); the returned intrinsics are the scaled ones.
+    antialiased: the rasteriser's antialiased mode (3dgs only; for Gaussians fitted with
+    ``fit.gaussians(antialiased=true)``, so depth and alpha mean what the fit saw).
     """
     import torch
 
@@ -74,7 +76,8 @@ def render_maps(gaussians: Gaussians, cameras: Cameras, *, depth: str = "median"
     key = "median_depth" if depth == "median" else "depth"
     with torch.no_grad():
         for c in range(C):
-            out = rasterize(means, ls, q, lo, sh, t(cameras.w2c[c]), t(K[c]), W, H, mode=mode)
+            out = rasterize(means, ls, q, lo, sh, t(cameras.w2c[c]), t(K[c]), W, H, mode=mode,
+                            antialiased=antialiased)
             D[c] = out[key].numpy()
             A[c] = out["alpha"].numpy()
             if normals:
