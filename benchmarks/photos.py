@@ -11,6 +11,7 @@ The SfM section (cameras estimated by ``sfm.colmap``) is the other half of bench
 
     python benchmarks/photos.py            # full: 24 views of 200², both seeds; writes results/photos.md (fitting section)
     python benchmarks/photos.py --tiny     # seconds-scale smoke run (CI), writes results/photos_tiny.md
+    python benchmarks/photos.py --seeds 0 --cameras sfm   # the sweep's SfM arm: sfm.colmap cameras (results: sfmarm section)
 """
 
 from __future__ import annotations
