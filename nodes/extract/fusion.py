@@ -481,10 +481,9 @@ def _accumulate(vol: BrickVolume, keys: np.ndarray, vals: np.ndarray, wts: np.nd
 def integrate_nearest(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, radius: np.ndarray, *,
                       band: float | None = None, weights: np.ndarray | float = 1.0, k: int = 4) -> BrickVolume:
     """Add oriented points to a TSDF as the signed distance to their nearest points (Hoppe et al. 1992):
-    each voxel gets the mean of ``n_i·(x - p_i)`` over its ``k`` nearest points, weighted by
-    ``exp(-(|x - p_i| / radius_i)²)``, kept where the nearest point's disk (``radius`` across, ``band``
-    along its normal, default ``vol.trunc``) covers it and the mean is within ``band``; clamped to the
-    truncation, with the nearest point's weight ``weights``.
+    each voxel within ``max(band, radius)`` of its nearest point gets the mean of ``n_i·(x - p_i)`` over its
+    ``k`` nearest points, weighted by ``exp(-(|x - p_i| / radius_i)²)``, kept where that mean is within
+    ``band`` (default ``vol.trunc``); clamped to the truncation, with the nearest point's weight ``weights``.
 
     Unlike ``integrate_points`` (every disk covering a voxel votes with its own plane), a voxel past an
     edge reads the face it is nearest to, so disks do not grow fins beyond sharp edges and one voxel gets
@@ -518,7 +517,5 @@ def integrate_nearest(vol: BrickVolume, points: np.ndarray, normals: np.ndarray,
     sdk = np.einsum("ikj,ikj->ik", x[:, None, :] - points[idx], normals[idx])
     w = np.exp(-(dist / np.maximum(radius[idx], 1e-12)) ** 2)
     sd = (sdk * w).sum(1) / np.maximum(w.sum(1), 1e-300)
-    d0 = x - points[idx[:, 0]]  # the nearest point's disk must cover the voxel (no planes past its rim)
-    tang = np.linalg.norm(d0 - sdk[:, :1] * normals[idx[:, 0]], axis=1)
-    ok = (tang <= radius[idx[:, 0]]) & (np.abs(sd) <= band)
+    ok = (dist[:, 0] <= reach[idx[:, 0]]) & (np.abs(sd) <= band)
     return _accumulate(vol, keys[ok], np.clip(sd[ok] / trunc, -1.0, 1.0), wts[idx[ok, 0]])
