@@ -137,3 +137,10 @@ def test_sample_asset_gaussians_render_in_colour(name):
     assert psnr > psnr_grey + 3.0, (psnr, psnr_grey)  # truck: 13.6 vs 8.8 dB
     mask = target.alpha >= 0.5
     assert np.abs(pred.rgb[mask].mean(0) - target.rgb[mask].mean(0)).max() < 0.04
+    # the start of graphs/textured_asset.yaml: the antialiased rasteriser does not dilate the splats' outline
+    # by the 0.3 px² low-pass, so fewer pixels outside the mesh's silhouette turn opaque and PSNR rises
+    # (measured: truck 13.60 -> 14.65 dB, 766 -> 601 px; duck 22.40 -> 22.75 dB, 712 -> 467 px)
+    aa = render_gaussians(from_samples(s, sh_degree=0), cams, antialiased=True)
+    assert images(aa, target, mask=True).values["psnr_masked"] > psnr + 0.2
+    spill, spill_aa = (int(((r.alpha > 0.5) & ~mask).sum()) for r in (pred, aa))
+    assert spill_aa < 0.85 * spill, (spill, spill_aa)
