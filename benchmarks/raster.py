@@ -391,8 +391,10 @@ def useful_pairs(s, w2c, Kt, res):
 
 
 def time_numpy_limit(pairs, reps, threads=2):
-    """Seconds to evaluate α = min(0.99, o·exp(-½ dᵀQd)) once per useful pair with numpy, the pairs split
-    over ``threads`` threads (ufuncs release the GIL): the element-wise limit, no compositing at all."""
+    """Best wall and best process-CPU seconds to evaluate α = min(0.99, o·exp(-½ dᵀQd)) once per useful pair
+    with numpy, the pairs split over ``threads`` threads (ufuncs release the GIL): the element-wise limit, no
+    compositing at all. On a shared machine compare per CPU-second (both sides' CPU time), not loaded wall
+    time against a best wall time."""
     import numpy as np
 
     n = len(pairs["dx"])
@@ -404,17 +406,17 @@ def time_numpy_limit(pairs, reps, threads=2):
         maha = p["a"] * dx * dx + 2.0 * p["b"] * dx * dy + p["c"] * dy * dy
         np.minimum(p["o"] * np.exp(-0.5 * maha), 0.99)
 
-    best = float("inf")
+    best, best_cpu = float("inf"), float("inf")
     for _ in range(reps):
         ts = [threading.Thread(target=ev, args=(p,)) for p in chunks[1:]]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for t in ts:
             t.start()
         ev(chunks[0])
         for t in ts:
             t.join()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
+    return best, best_cpu
 
 
 def versus_legacy(n, res, reps, out_path):
@@ -445,7 +447,7 @@ def versus_legacy(n, res, reps, out_path):
                 times[k][name].append(v)
     pairs = useful_pairs(s, w2c, Kt, res)
     n_pairs = len(pairs["dx"])
-    t_np = time_numpy_limit(pairs, reps)
+    t_np, c_np = time_numpy_limit(pairs, reps)
     load1 = os.getloadavg()[0]
     med = {k: {m: statistics.median(v) * 1e3 for m, v in d.items()} for k, d in times.items()}
     mn = {k: {m: min(v) * 1e3 for m, v in d.items()} for k, d in times.items()}
@@ -468,7 +470,11 @@ def versus_legacy(n, res, reps, out_path):
     L += ["", f"Useful pairs (α >= 1/255, inside the image): {n_pairs / 1e6:.2f} M. Today's forward (median) "
           f"composites **{rate / 1e6:.0f} M useful pairs/s**; numpy evaluating α once per useful pair (no "
           f"compositing, 2 threads, best of {reps}) takes {t_np * 1e3:.0f} ms = {n_pairs / t_np / 1e6:.0f} M pairs/s, "
-          f"so the whole forward runs at {rate / (n_pairs / t_np):.2f}× the element-wise limit.",
+          f"so the whole forward runs at {rate / (n_pairs / t_np):.2f}× the element-wise limit in wall time. "
+          f"Per CPU-second (the reading that load does not skew): today's forward (CPU median, projection, "
+          f"binning and compositing included) {n_pairs / (med['today']['fwd_cpu'] / 1e3) / 1e6:.0f} M useful "
+          f"pairs per CPU-s, numpy's α alone (best CPU of {reps}) {n_pairs / c_np / 1e6:.0f} M per CPU-s: "
+          f"{(n_pairs / (med['today']['fwd_cpu'] / 1e3)) / (n_pairs / c_np):.2f}× the element-wise limit.",
           f"Targets: forward <= 70 ms -> {'met' if med['today']['fwd'] <= 70 else 'NOT met'} "
           f"({med['today']['fwd']:.0f} ms median, {mn['today']['fwd']:.0f} ms best); backward <= 1.5× forward -> "
           f"{'met' if med['today']['bwd'] <= 1.5 * med['today']['fwd'] else 'NOT met'} "
