@@ -9,10 +9,16 @@ nodes:
   cameras:    {op: cameras.orbit, inputs: {target: mesh}, params: {n_views: "${params.views}", width: "${params.size}", height: "${params.size}"}}
   gt:         {op: render.mesh, inputs: {mesh: mesh, cameras: cameras}, params: {supersample: 2}}
   fitted:     {op: fit.gaussians, inputs: {gaussians: init, cameras: cameras, target: gt, mesh: mesh},
-               params: {iterations: "${params.iterations}", test_every: "${params.test_every}", mesh_attraction: 1.0, sh_increase_every: 150}}
-  pred:       {op: render.gaussians, inputs: {gaussians: fitted, cameras: cameras}}
+               params: {iterations: "${params.iterations}", test_every: "${params.test_every}", mesh_attraction: 1.0, sh_increase_every: 150,
+                        antialiased: true}}  # issue 18: the 0.3 px² low-pass no longer dilates outlines (+1.1 dB held out, F@0.5 % 0.86 -> 0.90)
+  pred:       {op: render.gaussians, inputs: {gaussians: fitted, cameras: cameras}, params: {antialiased: true}}
   images:     {op: evaluate.images, inputs: {pred: pred, target: gt}, params: {test_every: "${params.test_every}", mask: true}}
-  surface:    {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras}, params: {resolution: "${params.resolution}", mode: 3dgs, render_scale: 2}}
+  # the fitted Gaussians start on CAD samples and mesh_attraction keeps them there: where views graze or miss the
+  # gear flanks, their own disks (nearest-point SDF, weight 30 views) carry the surface (issue 18)
+  surface:    {op: extract.tsdf, inputs: {gaussians: fitted, cameras: cameras},
+               params: {resolution: "${params.resolution}", mode: 3dgs, render_scale: 2, antialiased: true,
+                        unseen_views: 12, seen_tol_voxels: 1.5, unseen_min_opacity: 0.15, unseen_sdf: nearest,
+                        unseen_weight: 30, unseen_band_voxels: 2}}
   cleaned:    {op: repair.remove_small_components, inputs: {mesh: surface}}
   repaired:   {op: repair.watertight, inputs: {mesh: cleaned}}
   geometry:   {op: evaluate.mesh, inputs: {pred: repaired, reference: mesh}}

@@ -18,7 +18,8 @@ TINY = {
     "quickstart": {"params": {"n": 2000, "views": 4, "size": 48}, "nodes": {"surface": {"params": {"resolution": 48}},
                                                                            "geometry": {"params": {"n_samples": 5000}}}},
     "bridge": {"params": {"n": 3000, "views": 6, "size": 48, "iterations": 20, "test_every": 3, "resolution": 64, "rn": 4000},
-               "nodes": {"primitives": {"params": {"min_points": 0.02}}, "geometry": {"params": {"n_samples": 20000}}}},  # fewer, larger faces: the fuse stays far inside its CPU budget
+               "nodes": {"primitives": {"params": {"min_points": 0.02}}, "geometry": {"params": {"n_samples": 20000}},
+                         "surface": {"params": {"unseen_views": 2}}}},  # fewer, larger faces: the fuse stays far inside its CPU budget; 6 views: disks only where <= 2 see (the graph's 12 of 24 would make every Gaussian a disk)
     "cad_gearbox": {},
     "cad_reverse": {"params": {"n": 4000}},
     "cad_to_gaussians_parts": {"params": {"n": 2000, "views": 6, "size": 48, "iterations": 20, "test_every": 3}},
