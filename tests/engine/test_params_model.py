@@ -52,4 +52,4 @@ def test_fit_gaussians_params_are_fit_config():
     from splatbridge.nodes.fit.nodes import fit_to_renders
 
     spec = fit_to_renders.__splatbridge__
-    assert spec.params_model is FitConfig and len(spec.params_model.model_fields) == 42  # 38 + random_background, mask_loss, exposure, exposure_reg (issue 20)
+    assert spec.params_model is FitConfig and len(spec.params_model.model_fields) == 43  # 38 + random_background, mask_loss, exposure, exposure_reg (issue 20), antialiased (issue 19)
