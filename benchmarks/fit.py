@@ -112,36 +112,11 @@ def _step_scene(P):
 
 def _step_runner(init, cams, gt, rast):
     """A closure doing one fit step (as trainer._fit: rasterise with absgrad, 3DGS loss, backward, Adam) on
-    its own SplatModel; returns (fwd, bwd, opt) wall seconds and the process CPU seconds of the step."""
-    from splatbridge.nodes.fit.model import SplatModel
+    its own SplatModel; returns (fwd, bwd, opt) wall seconds and the process CPU seconds of the step. It is
+    ``fit_step._runner``'s "today" path (today's loss and Adam) on whichever rasteriser ``rast`` is."""
+    import fit_step  # benchmarks/fit_step.py (imported late: it imports this module for the scene)
 
-    lrs = {"means": 1.6e-4, "log_scales": 5e-3, "quats": 1e-3, "logit_opacities": 0.05, "sh_dc": 2.5e-3,
-           "sh_rest": 1.25e-4}
-    model = SplatModel(init, 0, lrs, True)
-    w2c = torch.tensor(cams.w2c, dtype=torch.float32)
-    intr = torch.tensor(np.stack([cams.fx, cams.fy, cams.cx, cams.cy], 1), dtype=torch.float32)
-    images = torch.from_numpy(np.ascontiguousarray(gt.rgb, np.float32))
-    bg = torch.zeros(3)
-    state = {"i": 0}
-
-    def step():
-        v = state["i"] % len(images)
-        state["i"] += 1
-        c0 = time.process_time()
-        t0 = time.perf_counter()
-        p = model.params
-        out = rast(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], model.sh, w2c[v], intr[v],
-                   cams.width, cams.height, sh_degree=0, background=bg, absgrad_accum=model.grad_accum)
-        loss = photometric_loss(out["rgb"], images[v], 0.2)
-        t1 = time.perf_counter()
-        loss.backward()
-        t2 = time.perf_counter()
-        model.optimizer.step()
-        model.optimizer.zero_grad(set_to_none=True)
-        t3 = time.perf_counter()
-        return t1 - t0, t2 - t1, t3 - t2, time.process_time() - c0
-
-    return step
+    return fit_step._runner(init, cams, gt, rast, "today")
 
 
 def step_main(tiny: bool, out_path: Path, threads: int) -> int:
