@@ -398,6 +398,14 @@ def observed_counts(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, 
     return count
 
 
+def _point_band(band, trunc: float) -> float:
+    """The band oriented points write in: the truncation, or ``band`` when narrower (must be > 0)."""
+    band = trunc if band is None else min(float(band), trunc)
+    if not band > 0:
+        raise InputError(f"TSDF fusion: point band must be > 0, got {band}")
+    return band
+
+
 def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, radius: np.ndarray,
                      chunk: int = 512, *, band: float | None = None, weights: np.ndarray | float = 1.0) -> BrickVolume:
     """Add oriented points to a TSDF as their own signed distances: each voxel within ``band`` (default
@@ -412,9 +420,7 @@ def integrate_points(vol: BrickVolume, points: np.ndarray, normals: np.ndarray, 
     if not len(points):
         return vol
     vs, trunc, origin, dims = vol.voxel_size, vol.trunc, vol.origin, vol.dims
-    band = trunc if band is None else min(float(band), trunc)
-    if not band > 0:
-        raise InputError(f"TSDF fusion: point band must be > 0, got {band}")
+    band = _point_band(band, trunc)
     points, normals = np.asarray(points, np.float64), np.asarray(normals, np.float64)
     radius = np.asarray(radius, np.float64)
     wts = np.broadcast_to(np.asarray(weights, np.float64), radius.shape)
@@ -494,9 +500,7 @@ def integrate_nearest(vol: BrickVolume, points: np.ndarray, normals: np.ndarray,
     if not len(points):
         return vol
     vs, trunc, origin, dims = vol.voxel_size, vol.trunc, vol.origin, vol.dims
-    band = trunc if band is None else min(float(band), trunc)
-    if not band > 0:
-        raise InputError(f"TSDF fusion: point band must be > 0, got {band}")
+    band = _point_band(band, trunc)
     if k < 1:
         raise InputError(f"TSDF fusion: nearest points k must be >= 1, got {k}")
     points, normals = np.asarray(points, np.float64), np.asarray(normals, np.float64)
