@@ -358,23 +358,7 @@ def unseen_points(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, w2
     points : (N, 3) world; depths, alphas : (C, H, W) camera z / alpha; w2c (C, 4, 4) OpenCV;
     intrinsics (C, 4) [fx, fy, cx, cy], pixel centres at +0.5.
     """
-    P = np.asarray(points, np.float64)
-    seen = np.zeros(len(P), bool)
-    C, H, W = depths.shape
-    for c in range(C):
-        x = P @ w2c[c, :3, :3].T + w2c[c, :3, 3]
-        z = x[:, 2]
-        ok = z > 0
-        fx, fy, cx, cy = intrinsics[c]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.floor(fx * x[:, 0] / z + cx).astype(np.int64, copy=False)
-            v = np.floor(fy * x[:, 1] / z + cy).astype(np.int64, copy=False)
-        ok &= (u >= 0) & (u < W) & (v >= 0) & (v < H)
-        i = np.flatnonzero(ok & ~seen)
-        d = depths[c, v[i], u[i]]
-        hit = (d > 0) & (alphas[c, v[i], u[i]] >= alpha_min) & (np.abs(d - z[i]) <= tol)
-        seen[i[hit]] = True
-    return ~seen
+    return observed_counts(points, depths, alphas, w2c, intrinsics, tol, alpha_min) == 0
 
 
 def observed_counts(points: np.ndarray, depths: np.ndarray, alphas: np.ndarray, w2c: np.ndarray,

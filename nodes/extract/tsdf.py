@@ -46,11 +46,8 @@ def unseen_disks(gaussians: Gaussians, depth, alpha, w2c, intrinsics, *, trunc: 
     from_samples: the sample's outward normal; fitting rotates it continuously); radius = 2 tangent σ."""
     keep = np.flatnonzero(opacities(gaussians) >= min_opacity)
     tol = trunc if tol is None else tol
-    if max_views == 0 and tol == trunc:  # extract.tsdf v3's selection, same arithmetic
-        un = keep[fusion.unseen_points(gaussians.means[keep], depth, alpha, w2c, intrinsics, trunc, alpha_min)]
-    else:
-        counts = fusion.observed_counts(gaussians.means[keep], depth, alpha, w2c, intrinsics, tol, alpha_min)
-        un = keep[counts <= max_views]
+    counts = fusion.observed_counts(gaussians.means[keep], depth, alpha, w2c, intrinsics, tol, alpha_min)
+    un = keep[counts <= max_views]
     if not len(un):
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
     n = shortest_axes(gaussians)[0][un]
@@ -104,7 +101,7 @@ def tsdf(
                                  "stops views that see through a patchy fit from carving the part's inside "
                                  "(photos_to_cad: 2)")] = None,
     unseen_views: Annotated[int, Field(ge=0, description="fill_unseen: Gaussians that at most this many depth maps "
-                                       "observe count as unseen (0 = only those no view sees; the bridge: 5, grazing views of gear flanks)")] = 0,
+                                       "observe count as unseen (0 = only those no view sees; the bridge: 12 of its 24, grazing views of gear flanks)")] = 0,
     seen_tol_voxels: Annotated[float | None, Field(gt=0, description="fill_unseen: a view observes a Gaussian when its "
                                                    "depth lies within this many voxels of the centre's; None = the truncation")] = None,
     unseen_min_opacity: Annotated[float, Field(ge=0, le=1, description="fill_unseen: only Gaussians at least this "
