@@ -83,6 +83,7 @@ def bad_components(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 TETWILD_DEBUG_FILE = "__tracked_surface.stl"
+TETWILD_TRIES = 3  # fTetWild calls before repair.watertight gives up (see the tetwild branch)
 
 
 def tet_boundary(V: np.ndarray, F: np.ndarray, epsilon: float, edge_length_fac: float) -> tuple[np.ndarray, np.ndarray]:
@@ -185,10 +186,17 @@ def watertight(
             _warn(f"{why}; re-meshed from voxels of {info['voxel']:.4g} {mesh.units}")
             return like(mesh, V, F, OP)
     if method == "tetwild":
-        progress(2, 3, "fTetWild")
-        V, F = tet_boundary(mesh.vertices, mesh.faces, tetwild_epsilon, tetwild_edge_length)
-        if len(F) and done(V, F, "fTetWild boundary"):
-            return like(mesh, V, F, OP)
-        if not len(F):
-            tried.append("fTetWild boundary: no tetrahedra")
+        # fTetWild is not deterministic (its result changes from call to call, even on one thread), and about one
+        # call in a few hundred leaves an edge where two inside tets meet only along that edge: the boundary is
+        # then non-manifold there. Another call almost always gives a clean one.
+        for attempt in range(1, TETWILD_TRIES + 1):
+            progress(2, 3, "fTetWild" if attempt == 1 else f"fTetWild, try {attempt} of {TETWILD_TRIES}")
+            V, F = tet_boundary(mesh.vertices, mesh.faces, tetwild_epsilon, tetwild_edge_length)
+            if len(F) and done(V, F, f"fTetWild boundary (try {attempt})"):
+                if attempt > 1:
+                    _warn(f"fTetWild's boundary was not a closed 2-manifold on try 1; try {attempt} was")
+                return like(mesh, V, F, OP)
+            if not len(F):
+                tried.append("fTetWild boundary: no tetrahedra")
+                break
     raise NodeError(f"{OP}: could not make {mesh.summary()} watertight: " + " | ".join(tried))

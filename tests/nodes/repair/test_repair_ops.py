@@ -91,6 +91,33 @@ def test_tetwild_boundary_of_two_overlapping_spheres_is_one_closed_surface(tmp_p
     assert list(tmp_path.iterdir()) == []  # nothing left in the working directory
 
 
+def test_tetwild_tries_again_when_its_boundary_is_non_manifold(monkeypatch):
+    """fTetWild is not deterministic; a boundary with an edge of 4 faces (two spheres touching at an edge-like
+    seam, here two tetrahedra sharing one edge) is retried, and the error after the last try lists every try."""
+    from splatbridge.nodes.repair import watertight as wt
+
+    good = _sphere(2)
+    # two closed tetrahedra sharing the edge (0, 1): 4 faces on that edge, watertight otherwise
+    V = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3], [0, 1, 4], [0, 5, 1], [0, 4, 5], [1, 5, 4]])
+    assert wt.watertight_problems(V, F)  # the test's bad boundary really is rejected
+    calls = []
+
+    def fake(V_in, F_in, eps, edge):
+        calls.append(1)
+        return (V, F) if len(calls) == 1 else (good.vertices, good.faces)
+
+    monkeypatch.setattr(wt, "tet_boundary", fake)
+    with pytest.warns(UserWarning, match="try 2"):
+        out = watertight(Mesh(good.vertices, good.faces), method="tetwild")
+    assert len(calls) == 2 and len(out.faces) == len(good.faces) and _tm(out).is_watertight
+    calls.clear()
+    monkeypatch.setattr(wt, "tet_boundary", lambda *a: (calls.append(1), (V, F))[1])
+    with pytest.raises(NodeError, match=r"try 1\).*try 2\).*try 3\)"):
+        watertight(Mesh(good.vertices, good.faces), method="tetwild")
+    assert len(calls) == wt.TETWILD_TRIES == 3
+
+
 def test_simplify_reaches_the_budget_and_stays_close():
     s = _sphere(4)
     m = Mesh(s.vertices, s.faces)
