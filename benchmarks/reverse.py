@@ -174,6 +174,27 @@ def _flat_params(it):
     return p if np.all(np.isfinite(p)) else None
 
 
+def _far_torus_as_cylinder(p: np.ndarray, X: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, str]:
+    """The cylinder a torus of huge major radius is near its own inliers (CGAL fits a hole's wall so, with the
+    centre ~1e14 away). CGAL's binding prints 6 significant digits, so the centre and major radius it reports are
+    off by ~1e9 and projecting onto that torus is meaningless. Kept from CGAL: the tube direction (⊥ its axis and
+    the radial direction) and the minor radius; the axis position is recovered from its inliers, like the apex
+    angle of a far cone above. Its type stays "torus" for type accuracy; only its geometry is scored so."""
+    axis, r = p[3:6] / np.linalg.norm(p[3:6]), p[7]
+    radial = X.mean(0) - p[:3]
+    a = np.cross(axis, radial)
+    a /= np.linalg.norm(a)
+    best = None
+    for sign in (1.0, -1.0):  # which side the material is on is not known: take the side that fits
+        c = X - sign * r * N
+        c -= np.outer((c - c.mean(0)) @ a, a)  # axis points, flattened onto one cross-section
+        q = np.array([*c.mean(0), *a, r])
+        dev = np.abs(np.linalg.norm(np.cross(X - q[:3], a), axis=1) - r).mean()
+        if best is None or dev < best[0]:
+            best = (dev, q)
+    return best[1], "cylinder"
+
+
 def surface_chamfer(prim: Primitives, samples, reference_points: np.ndarray) -> float:
     """Chamfer-L1 (½ accuracy + ½ completeness, unsquared) between the fitted surfaces and the CAD surface,
     free of the sampling's own spacing: accuracy = each inlier's distance to its primitive (the inliers lie on
@@ -186,14 +207,18 @@ def surface_chamfer(prim: Primitives, samples, reference_points: np.ndarray) -> 
 
     X = samples.points
     owner = np.full(len(X), -1)
-    acc, Y, prm = [], [], []
+    acc, Y, prm, kinds = [], [], [], []
     for k, it in enumerate(prim.items):
         p = _flat_params(it)
         prm.append(p)
+        kinds.append(it["type"])
         idx = np.asarray(it["inliers"], np.int64)
         if p is None or not len(idx):
             continue
         t = it["type"]
+        if t == "torus" and p[6] > 1e3 * np.ptp(X[idx], 0).max():
+            p, t = _far_torus_as_cylinder(p, X[idx], samples.normals[idx])
+            prm[k], kinds[k] = p, t
         far = np.linalg.norm(p[:3] - X[idx].mean(0)) > 1e3 * np.ptp(X[idx], 0).max() if t == "cone" else False
         if far:  # CGAL prints near-cylindrical cones (apex ~1e14 away) with their angle rounded to 0:
             v = X[idx] - p[:3]  # recover the angle its apex and axis imply for its own inliers
@@ -221,7 +246,7 @@ def surface_chamfer(prim: Primitives, samples, reference_points: np.ndarray) -> 
     for k in np.unique(owner[j[near]]):
         sel = np.flatnonzero(near & (owner[j] == k))
         Q = reference_points[sel]
-        dk, _ = shapes.distances(prim.items[k]["type"], prm[k][None], Q, np.tile([0, 0, 1.0], (len(Q), 1)))
+        dk, _ = shapes.distances(kinds[k], prm[k][None], Q, np.tile([0, 0, 1.0], (len(Q), 1)))
         comp[sel] = np.minimum(comp[sel], dk[0])
     return 0.5 * float(acc.mean() + comp.mean())
 
