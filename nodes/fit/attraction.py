@@ -5,6 +5,14 @@ distance of mean i to the mesh. A ``wp.Mesh`` BVH answers ``wp.mesh_query_point_
 closest point q_i comes back as a constant, so torch's gradient of ``||m_i - q_i||`` is exactly the unit
 direction (m_i - q_i) / d_i, the gradient of the true distance field (envelope theorem: moving q along
 the surface does not change d to first order).
+
+Cost: the query ran once per step for every mean (20k on the gearbox's 34k faces: ~39 ms CPU, as much as
+the rest of the step). Two things make it cheap without changing its answer:
+- **A per-point search radius.** Means move little per step, and by the triangle inequality the distance now is
+  at most the last distance plus the distance moved, so that (plus a float32 margin) bounds the BVH search. The
+  BVH prunes every node farther than the best distance so far, so a bound the true distance lies within
+  returns the same face, u and v as an unbounded query; only far fewer nodes are opened.
+- **Both threads.** The queries are independent: they are cut into the rasteriser's ranges and run on its pool.
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from splatbridge import InputError
 from splatbridge.artifacts import Mesh
 
 _KERNEL = None
+QUERIES_PER_THREAD = 2000  # below this many points one launch is cheaper than waking a second thread
 
 
 def _kernel():
@@ -25,11 +34,12 @@ def _kernel():
         import warp as wp
 
         @wp.kernel
-        def closest_points(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), max_dist: float,
-                           out_points: wp.array(dtype=wp.vec3), out_face: wp.array(dtype=wp.int32)):
-            i = wp.tid()
+        def closest_points(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3),
+                           max_dist: wp.array(dtype=float), out_points: wp.array(dtype=wp.vec3),
+                           out_face: wp.array(dtype=wp.int32)):
+            i = begin + wp.tid()
             p = points[i]
-            q = wp.mesh_query_point_no_sign(mesh, p, max_dist)
+            q = wp.mesh_query_point_no_sign(mesh, p, max_dist[i])
             if q.result:
                 out_points[i] = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
                 out_face[i] = q.face
@@ -60,18 +70,45 @@ class MeshDistance:
         lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
         self.diagonal = float(np.linalg.norm(hi - lo))
         self.max_dist = 1e3 * max(self.diagonal, 1e-6)
+        # float32 slack of the bound: distances and moves are rounded to ~1e-7 of the coordinates
+        self._margin = 1e-4 * max(self.diagonal, 1e-6) + 1e-6 * float(np.abs(mesh.vertices).max(initial=0.0))
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (points, distances) of the last query
 
     def closest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """points (N, 3) -> closest surface points (N, 3) float32 and their face ids (N,) int32."""
-        wp = self._wp
+        """points (N, 3) -> closest surface points (N, 3) float32 and their face ids (N,) int32.
+
+        When the last call had as many points (a fit step after the one before, no densification in
+        between), each search is bounded by that call's distance plus how far the point moved."""
         pts = np.ascontiguousarray(points, np.float32).reshape(-1, 3)
         n = len(pts)
         if n == 0:
             return np.zeros((0, 3), np.float32), np.zeros(0, np.int32)
+        radius = np.full(n, self.max_dist, np.float32)
+        if self._last is not None and len(self._last[0]) == n:
+            last_pts, last_d = self._last
+            moved = np.linalg.norm(pts - last_pts, axis=1)
+            radius = np.minimum(radius, last_d + moved + self._margin)
+        q, f = self._query(pts, radius)
+        miss = f < 0  # a bound can only miss through float error: ask those again without it
+        if miss.any() and np.any(radius[miss] < self.max_dist):
+            q[miss], f[miss] = self._query(pts[miss], np.full(int(miss.sum()), self.max_dist, np.float32))
+        self._last = (pts, np.linalg.norm(pts - q, axis=1).astype(np.float32))
+        return q, f
+
+    def _query(self, pts: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from splatbridge.nodes.render import threads
+
+        wp = self._wp
+        n = len(pts)
         p = wp.array(pts, dtype=wp.vec3, device=self.device)
+        r = wp.array(radius, dtype=float, device=self.device)
         q = wp.empty(n, dtype=wp.vec3, device=self.device)
         f = wp.empty(n, dtype=wp.int32, device=self.device)
-        wp.launch(_kernel(), dim=n, inputs=[self.mesh.id, p, self.max_dist], outputs=[q, f], device=self.device)
+
+        def run(a: int, b: int) -> None:
+            wp.launch(_kernel(), dim=b - a, inputs=[self.mesh.id, a, p, r], outputs=[q, f], device=self.device)
+
+        threads.run_ranges(run, threads.split(n, threads.get_threads() if n >= QUERIES_PER_THREAD else 1))
         return q.numpy(), f.numpy()
 
     def distances(self, points: np.ndarray) -> np.ndarray:

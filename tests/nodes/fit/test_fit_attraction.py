@@ -70,3 +70,27 @@ def test_attraction_keeps_gaussians_on_the_surface():
         p95[w] = np.percentile(md.distances(g.means), 95) / md.diagonal
     assert p95[5.0] <= 0.01, p95
     assert p95[0.0] > 3 * p95[5.0], p95
+
+
+def test_bounded_search_of_moving_points_equals_the_unbounded_query(monkeypatch):
+    """Each step bounds the BVH search by last distance + distance moved; the answer must not change. The
+    points take steps of three sizes (tiny, a tenth of the size, jumps across the part) and the bounded answer
+    equals an unbounded query bit for bit, on one and on two threads."""
+    from splatbridge.nodes.render import threads
+
+    mesh = sphere_box_mesh()
+    rng = np.random.default_rng(4)
+    X = rng.uniform(-1.1, 1.1, (3000, 3)).astype(np.float32)
+    for n_threads in (1, 2):
+        monkeypatch.setattr(threads, "_N_THREADS", n_threads)
+        md = MeshDistance(mesh)
+        for scale in (1e-3, 0.1, 1.0, 1e-3):
+            X = X + rng.normal(0, scale, X.shape).astype(np.float32)
+            q, f = md.closest(X)
+            q_ref, f_ref = md._query(X, np.full(len(X), md.max_dist, np.float32))
+            np.testing.assert_array_equal(q, q_ref)
+            np.testing.assert_array_equal(f, f_ref)
+            _, d_ref, _ = trimesh.proximity.closest_point(mesh.to_trimesh(), X)
+            np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
+        md.closest(X[:10])  # another point count (densification): an unbounded query, still right
+        np.testing.assert_array_equal(md.closest(X[:10])[0], md._query(X[:10], np.full(10, md.max_dist, np.float32))[0])
