@@ -14,7 +14,7 @@ from splatbridge.artifacts import Cameras, Gaussians, Mesh, RenderSet
 from .trainer import FitConfig, fit_gaussians
 
 
-@node("fit.gaussians", version="2", params=FitConfig)
+@node("fit.gaussians", version="3", params=FitConfig)  # v3: 8-pixel-run compositing (issue 19)
 def fit_to_renders(gaussians: Gaussians, cameras: Cameras, target: RenderSet, mesh: Mesh | None = None,
                    **params) -> Gaussians:
     """Optimise Gaussians to multi-view target renders (L1 + D-SSIM, regularisers, density control).

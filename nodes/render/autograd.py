@@ -317,9 +317,8 @@ class _RasterizeFn(torch.autograd.Function):
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(dist), _wp(T_final), _wp(last)]
             comp = SK.surfel_composite
         else:
-            row_done = buffers.scratch.get("row_done", (len(starts) * K.TILE,), torch.int32)[1]
             shared = [_wp(starts), _wp(ends), _wp(ids), proj.view(proj.rec), int(extras), _wp(part),
-                      int(part_id is not None), bg, _wp(scratch_w)] + modes + [row_done]
+                      int(part_id is not None), bg, _wp(scratch_w)] + modes
             outs = [_wp(out["rgb"], wp.vec3), _wp(out["alpha"]), _wp(out["depth"]), _wp(out["median_depth"]),
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(T_final), _wp(last)]
             comp = K.composite
@@ -394,8 +393,6 @@ class _RasterizeFn(torch.autograd.Function):
             shared = [_wp(starts), _wp(ids), proj.view(proj.rec), ctx.bg, occl, _wp(bgp, wp.vec3),
                       _wp(md), _wp(out_depth), _wp(T_final), _wp(last),
                       _wp(v_rgb, wp.vec3), _wp(v_alpha), _wp(v_depth), has_depth]
-            shared += [buffers.scratch.get(name, (P,))[1] for name in ("run_T", "run_S", "g_z")]
-            shared.append(buffers.scratch.get("row_last", (len(starts) * K.TILE,), torch.int32)[1])
             comp_bw = K.composite_backward
 
         worker_outs = [_warp_views([adj[k][j] for k in names]) for j in range(nt)]  # once per worker, not per chunk

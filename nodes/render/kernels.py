@@ -16,8 +16,13 @@ Pipeline (one camera), all arrays on Warp's CPU device, sharing memory with torc
    adjoints of the compositing into per-thread buffers (Warp's CPU atomics are plain adds, so two
    concurrent launches must not share a buffer).
 
-The per-pair weight evaluation lives in ``_pair_maha``/``_pair_alpha`` and the footprint in ``_row_span``,
-so other splat modes (surfels, part weights, occlusion) can change them without touching the loops.
+Both compositing kernels work on runs of 8 pixels of a tile row at once (issue 19, "8-pixel runs" below):
+straight-line vec8 arithmetic that clang compiles to SIMD, the tile's per-pixel state in local matrices, and
+a polynomial exp (``_exp8``, max relative error 8.3e-7) in place of expf, 1.7× faster than the scalar
+per-pixel loop of before (commit 884998e, ``benchmarks/support/raster_variants.py``).
+
+The scalar per-pair weight ``_pair_maha``/``_pair_alpha`` and the footprint ``_row_span`` serve the surfel
+kernels; the 3DGS runs evaluate the same dᵀQd in the same float32 order, with ``_exp8`` for the exp.
 
 Issue-6 options (all off by default, when the kernels compute exactly what they did before): ``project``'s
 ``oscale`` (per-Gaussian factor on the opacity: the part weight ω_p(i)); ``composite``'s ``occl`` (skip a
@@ -498,10 +503,9 @@ def depth_keys(depth: wp.array(dtype=float), radii: wp.array(dtype=int), keys: w
 # compositing
 #
 # One launch thread per 16×16 tile. It walks the tile's depth-sorted list once; for each Gaussian it visits
-# only the pixels of its footprint (``_row_span``: the exact x-interval of the cut-off ellipse on each pixel
-# row, with SPAN_SLACK px of slack) and updates their state in place. Per pixel this is the same
-# front-to-back order as a per-pixel loop, without evaluating the ~80 % of listed pairs that fall outside the ellipse.
-# Per-pair weight: ``_pair_maha`` + ``_pair_alpha`` (the single place a new splat mode changes).
+# only the pixels of its footprint and updates their state in place. Per pixel this is the same
+# front-to-back order as a per-pixel loop. Scalar per-pair weight (surfel kernels): ``_pair_maha`` +
+# ``_pair_alpha``; footprint per row: ``_row_span``.
 
 
 @wp.func
@@ -609,29 +613,142 @@ def _clear_tile(rect: wp.vec4i, width: int, start: int, out_T: wp.array(dtype=fl
             best_w[p] = 0.0
 
 
-@wp.kernel
+# --------------------------------------------------------------------------------------------------
+# 8-pixel runs (issue 19)
+#
+# A 16-pixel tile row is two runs of LANES = 8 pixels. Each tile keeps its per-pixel state in local 32 × 8
+# matrices (row r2 + h: pixel row r, run h), and a Gaussian updates a whole run at once with straight-line
+# vec8 arithmetic: clang packs it into 8-wide SIMD (AVX on x86). Per-lane decisions are 0/1 float masks
+# (``_step8``), so no lane branches: a masked lane's update is an exact no-op (x + 0·y = x, 1·x + 0·y = x).
+# The exp of a run is ``_exp8`` (below); Warp's generated code keeps ``wp.cw_div`` scalar, hence ``_div8``.
+
+LANES = 8
+vec8 = wp.types.vector(length=LANES, dtype=wp.float32)
+state8 = wp.types.matrix(shape=(2 * TILE, LANES), dtype=wp.float32)
+ivec16 = wp.types.vector(length=TILE, dtype=wp.int32)
+ivec32 = wp.types.vector(length=2 * TILE, dtype=wp.int32)
+LANEF = wp.constant(vec8(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0))
+# _exp8's domain: α >= 1/255 needs -½ dᵀQd >= -ln(255 o) >= -5.55 for o <= 1; a Gaussian with a larger cut
+# (o > 1, possible with part weights > 1) takes Warp's exp per lane instead
+EXP8_MIN = wp.constant(-5.6)
+EXP8_MAX_THR = wp.constant(11.2)  # -2·EXP8_MIN
+
+# exp(x) on [-5.6, 0] as exp(x/4)⁴, exp(x/4) by a degree-7 Chebyshev fit around -0.701 (float32 max relative
+# error 8.3e-7 against float64 exp on the whole interval; Warp's expf: 1.9e-7). Native clang vector code,
+# ``fp contract(off)`` so a CPU with or without FMA computes the same bytes.
+_EXP8_SNIPPET = """
+#pragma clang fp contract(off)
+typedef float v8f_t __attribute__((ext_vector_type(8)));
+v8f_t v;
+__builtin_memcpy(&v, &x, sizeof(v));
+v = __builtin_elementwise_max(v, (v8f_t)(-5.6f));
+v8f_t t = v * 0.25f;
+t = t - (-0.7009999752044678f);
+v8f_t p = (v8f_t)(9.978221351047978e-05f);
+p = p * t; p = p + 0.0007011958514340222f;
+p = p * t; p = p + 0.004133658949285746f;
+p = p * t; p = p + 0.02066662348806858f;
+p = p * t; p = p + 0.08268153667449951f;
+p = p * t; p = p + 0.24804484844207764f;
+p = p * t; p = p + 0.4960889518260956f;
+p = p * t; p = p + 0.4960889518260956f;
+p = p * p;
+p = p * p;
+wp::vec_t<8, wp::float32> r;
+__builtin_memcpy(&r, &p, sizeof(p));
+return r;
+"""
+
+_DIV8_SNIPPET = """
+#pragma clang fp contract(off)
+typedef float v8f_t __attribute__((ext_vector_type(8)));
+v8f_t va, vb;
+__builtin_memcpy(&va, &a, sizeof(va));
+__builtin_memcpy(&vb, &b, sizeof(vb));
+va = va / vb;
+wp::vec_t<8, wp::float32> r;
+__builtin_memcpy(&r, &va, sizeof(va));
+return r;
+"""
+
+
+@wp.func_native(_EXP8_SNIPPET)
+def _exp8(x: vec8) -> vec8: ...
+
+
+@wp.func_native(_DIV8_SNIPPET)
+def _div8(a: vec8, b: vec8) -> vec8: ...
+
+
+@wp.func
+def _exp8_lanes(x: vec8) -> vec8:
+    """Warp's exp per lane (a Gaussian whose cut-off lies beyond ``_exp8``'s domain)."""
+    r = vec8()
+    for j in range(LANES):
+        r[j] = wp.exp(x[j])
+    return r
+
+
+@wp.func
+def _run_exp(x: vec8, thr: float) -> vec8:
+    """exp(x) of one run: ``_exp8`` when the Gaussian's cut-off lies in its domain."""
+    if thr <= EXP8_MAX_THR:
+        return _exp8(x)
+    return _exp8_lanes(x)
+
+
+@wp.func
+def _step8(x: vec8) -> vec8:
+    """1 where x >= 0, else 0 (x never NaN)."""
+    return 0.5 * (wp.sign(x) + vec8(1.0))
+
+
+@wp.func
+def _hsum8(v: vec8) -> float:
+    return wp.dot(v, vec8(1.0))
+
+
+@wp.func
+def _col_mask(xb: int, c0: int, c1: int) -> vec8:
+    """1 on the lanes of the run starting at column xb that lie in [c0, c1)."""
+    m = vec8()
+    for j in range(LANES):
+        m[j] = wp.where(xb + j >= c0 and xb + j < c1, 1.0, 0.0)
+    return m
+
+
+@wp.func
+def _occl_mask(m: vec8, z: float, mesh_depth: wp.array(dtype=float), row: int, xb: int, x1: int) -> vec8:
+    """``m`` with 0 on the lanes (columns < x1) where camera z lies behind the mesh surface."""
+    r = m
+    for j in range(LANES):
+        if xb + j < x1:
+            if z > mesh_depth[row + xb + j]:
+                r[j] = 0.0
+    return r
+
+
+@wp.kernel(enable_backward=False)
 def composite(
     tile_begin: int, tiles_x: int, width: int, height: int,
     starts: wp.array(dtype=int), ends: wp.array(dtype=int), gauss_ids: wp.array(dtype=int),
     rec: wp.array(dtype=vec16), extras: int, part: wp.array(dtype=int), has_part: int, background: wp.vec3,
     best_w: wp.array(dtype=float),
     occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
-    n_parts: int, part_acc: wp.array(dtype=float), row_done: wp.array(dtype=int),
+    n_parts: int, part_acc: wp.array(dtype=float),
     out_rgb: wp.array(dtype=wp.vec3), out_alpha: wp.array(dtype=float), out_depth: wp.array(dtype=float),
     out_median: wp.array(dtype=float), out_normal: wp.array(dtype=wp.vec3), out_part: wp.array(dtype=int),
     out_T: wp.array(dtype=float), out_last: wp.array(dtype=int),
 ):
-    """Front-to-back blending of one tile; per pixel stores final T and the end of its used range.
+    """Front-to-back blending of one tile in 8-pixel runs; per pixel stores final T and the end of its used range.
 
-    Each Gaussian visits the pixel box of its cut-off ellipse in the tile (``_rows_of_det`` × ``_cols_of_det``)
-    and skips pixels outside the ellipse by one Mahalanobis test: cheaper than a per-row span (a sqrt and
-    two roundings per row) at the sizes a fit renders. ``row_done`` (TILE ints per tile, scratch) holds a
-    bit per stopped pixel, so a row whose box pixels have all stopped costs one test.
-
-    A pixel that stopped early (T would fall below T_MIN) is marked by a negative out_T until the tile ends.
-    The Gaussian's attributes are read once per (Gaussian, tile), not per pixel, as one packed REC record.
-    ``extras`` = 0 skips the normal, median-depth and part-id outputs (left at 0 / 0 / -1): a fit that does
-    not read them saves their per-pair stores."""
+    Each Gaussian visits the runs of its cut-off ellipse's pixel box in the tile (rows × the one or two runs
+    its columns meet); a lane counts iff it lies in the box columns, dᵀQd <= thr, α >= 1/255, the pixel has
+    not stopped and (``occl``) the Gaussian is not behind the mesh. A pixel that stopped early (T would fall
+    below T_MIN) keeps -T until the tile ends; every 16 Gaussians the tile counts its stopped pixels (runs
+    all stopped are skipped, a tile all stopped ends). The Gaussian's attributes are read once per
+    (Gaussian, tile) as one packed REC record. ``extras`` = 0 skips the normal, median-depth and part-id
+    outputs (left at 0 / 0 / -1): a fit that does not read them saves their per-pair stores."""
     tile = tile_begin + wp.tid()
     rect = _tile_rect(tile, tiles_x, width, height)
     x0 = rect[0]
@@ -640,103 +757,148 @@ def composite(
     y1 = rect[3]
     start = starts[tile]
     end = ends[tile]
-    _clear_tile(rect, width, start, out_T, out_rgb, out_depth, out_median, out_normal, out_part, out_last, best_w)
-    row0 = tile * TILE
-    for r in range(TILE):
-        row_done[row0 + r] = 0
+    if extras != 0:
+        _clear_tile(rect, width, start, out_T, out_rgb, out_depth, out_median, out_normal, out_part, out_last, best_w)
+    Ts = state8()
+    Rs = state8()
+    Gs = state8()
+    Bs = state8()
+    Ds = state8()
+    Ls = state8()  # k + 1 - start of the last blended Gaussian (exact in float32 below 2^24 pairs per tile)
+    dead = ivec32()
+    for i in range(2 * TILE):
+        Ts[i] = vec8(1.0)
     n_pix = (x1 - x0) * (y1 - y0)
-    n_done = int(0)
     for k in range(start, end):
-        if n_done == n_pix:
-            break
+        if k > start and (k - start) % 16 == 0:  # every 16 Gaussians: stopped runs, and is the tile done
+            n_done = int(0)
+            for i in range(2 * TILE):
+                Trow = Ts[i]
+                c = int(0)
+                for j in range(LANES):
+                    c += wp.where(Trow[j] < 0.0, 1, 0)
+                dead[i] = c
+                n_done += c
+            if n_done == n_pix:
+                break
         g = gauss_ids[k]
         rv = rec[g]
-        mu = wp.vec2(rv[0], rv[1])
-        cols = _axis_range_e(mu[0], rv[7], x0, x1)
+        mux = rv[0]
+        muy = rv[1]
+        cols = _axis_range_e(mux, rv[7], x0, x1)
         if cols[1] <= cols[0]:
             continue
-        rows = _axis_range_e(mu[1], rv[8], y0, y1)
-        q = wp.vec3(rv[2], rv[3], rv[4])
+        rows = _axis_range_e(muy, rv[8], y0, y1)
+        q0 = rv[2]
+        q1 = rv[3]
+        q2 = rv[4]
         o = rv[5]
         thr = rv[6]
-        col = wp.vec3(rv[9], rv[10], rv[11])
+        cr = rv[9]
+        cg = rv[10]
+        cb = rv[11]
         zg = rv[12]
-        cmask = _bits(cols[0] - x0, cols[1] - x0)
+        h0 = (cols[0] - x0) // LANES
+        h1 = (cols[1] - 1 - x0) // LANES + 1
+        # per run of the box: column mask, dx, and the row-invariant parts q0·dx² and 2·q1·dx of dᵀQd
+        # (the same float32 operations, in the same order, as ``_pair_maha``)
+        xa = x0 + h0 * LANES
+        cm0 = _col_mask(xa, cols[0], cols[1])
+        cm1 = _col_mask(xa + LANES, cols[0], cols[1])
+        dx0 = (LANEF + vec8(float(xa) + 0.5)) - vec8(mux)
+        dx1 = (LANEF + vec8(float(xa + LANES) + 0.5)) - vec8(mux)
+        qa0 = wp.cw_mul(q0 * dx0, dx0)
+        qa1 = wp.cw_mul(q0 * dx1, dx1)
+        qb0 = (2.0 * q1) * dx0
+        qb1 = (2.0 * q1) * dx1
         for py in range(rows[0], rows[1]):
-            ri = row0 + py - y0
-            live = cmask - (row_done[ri] & cmask)  # box pixels of this row that have not stopped
-            if live == 0:
-                continue
-            dy = float(py) + 0.5 - mu[1]
-            for px in range(cols[0], cols[1]):
-                if ((live >> (px - x0)) & 1) == 0:  # stopped: one bit test, no Mahalanobis
+            dy = float(py) + 0.5 - muy
+            r2 = (py - y0) * 2
+            qc = vec8(q2 * dy * dy)
+            for h in range(h0, h1):
+                idx = r2 + h
+                if dead[idx] == LANES:
                     continue
-                maha = _pair_maha(float(px) + 0.5 - mu[0], dy, q)
-                if maha > thr:  # outside the cut-off ellipse (with its margin): α < 1/255
-                    continue
-                p = py * width + px
-                T = out_T[p]
-                if T < 0.0:  # stopped early
-                    continue
+                cm = cm0
+                qa = qa0
+                qb = qb0
+                if h != h0:
+                    cm = cm1
+                    qa = qa1
+                    qb = qb1
                 if occl != 0:
-                    if zg > mesh_depth[p]:  # behind the mesh surface at this pixel
-                        continue
-                alpha = _pair_alpha(maha, o)
-                if alpha == 0.0:
-                    continue
-                next_T = T * (1.0 - alpha)
-                if next_T < T_MIN:
-                    out_T[p] = -T
-                    row_done[ri] = row_done[ri] | (1 << (px - x0))
-                    n_done += 1
-                    continue
-                w = alpha * T
-                out_rgb[p] += w * col
-                out_depth[p] += w * zg
-                if extras != 0:
-                    out_normal[p] += w * wp.vec3(rv[13], rv[14], rv[15])
-                    if out_median[p] == 0.0 and next_T <= 0.5:
-                        out_median[p] = zg
-                    if w > best_w[p]:
-                        best_w[p] = w
-                        out_part[p] = part[g]
-                if n_parts > 0:
-                    part_acc[part[g] * width * height + p] += w
-                out_T[p] = next_T
-                out_last[p] = k + 1
+                    cm = _occl_mask(cm, zg, mesh_depth, py * width, x0 + h * LANES, x1)
+                T = Ts[idx]
+                maha = qa + qb * dy + qc
+                alpha = wp.min(vec8(ALPHA_MAX), o * _run_exp(-0.5 * maha, thr))
+                nT = wp.cw_mul(T, vec8(1.0) - alpha)
+                ok = wp.cw_mul(wp.cw_mul(_step8(vec8(thr) - maha), _step8(alpha - vec8(ALPHA_MIN))),
+                               wp.cw_mul(_step8(T), cm))
+                stop = wp.cw_mul(ok, vec8(1.0) - _step8(nT - vec8(T_MIN)))
+                act = ok - stop
+                wv = wp.cw_mul(wp.cw_mul(alpha, T), act)
+                Tn = wp.cw_mul(act, nT) + wp.cw_mul(vec8(1.0) - act, wp.cw_mul(T, vec8(1.0) - 2.0 * stop))
+                Ts[idx] = Tn
+                Rs[idx] = Rs[idx] + cr * wv
+                Gs[idx] = Gs[idx] + cg * wv
+                Bs[idx] = Bs[idx] + cb * wv
+                Ds[idx] = Ds[idx] + zg * wv
+                Ls[idx] = wp.cw_mul(act, vec8(float(k + 1 - start))) + wp.cw_mul(vec8(1.0) - act, Ls[idx])
+                if extras != 0 or n_parts > 0:
+                    for j in range(LANES):
+                        w = wv[j]
+                        if w > 0.0:
+                            p = py * width + x0 + h * LANES + j
+                            if extras != 0:
+                                out_normal[p] += w * wp.vec3(rv[13], rv[14], rv[15])
+                                if out_median[p] == 0.0 and Tn[j] <= 0.5:
+                                    out_median[p] = zg
+                                if w > best_w[p]:
+                                    best_w[p] = w
+                                    out_part[p] = part[g]
+                            if n_parts > 0:
+                                part_acc[part[g] * width * height + p] += w
     for py in range(y0, y1):
         for px in range(x0, x1):
             p = py * width + px
-            T = wp.abs(out_T[p])
-            out_T[p] = T
-            acc = 1.0 - T
+            idx = (py - y0) * 2 + (px - x0) // LANES
+            j = (px - x0) % LANES
+            Tf = wp.abs(Ts[idx, j])
+            out_T[p] = Tf
+            out_last[p] = start + int(Ls[idx, j])
+            acc = 1.0 - Tf
+            rgb = wp.vec3(Rs[idx, j], Gs[idx, j], Bs[idx, j])
             if occl != 0:
-                out_rgb[p] = out_rgb[p] + T * bg_px[p]
+                out_rgb[p] = rgb + Tf * bg_px[p]
             else:
-                out_rgb[p] = out_rgb[p] + T * background
+                out_rgb[p] = rgb + Tf * background
             out_alpha[p] = acc
-            out_depth[p] = wp.where(acc >= DEPTH_ALPHA_MIN, out_depth[p] / wp.max(acc, 1.0e-8), 0.0)
-            if acc < PART_ALPHA_MIN or has_part == 0:
+            out_depth[p] = wp.where(acc >= DEPTH_ALPHA_MIN, Ds[idx, j] / wp.max(acc, 1.0e-8), 0.0)
+            if extras == 0:
+                out_median[p] = 0.0
+                out_normal[p] = wp.vec3(0.0)
+                out_part[p] = -1
+            elif acc < PART_ALPHA_MIN or has_part == 0:
                 out_part[p] = -1
 
 
-@wp.kernel
+@wp.kernel(enable_backward=False)
 def composite_backward(
     tile_begin: int, tiles_x: int, width: int, height: int,
     starts: wp.array(dtype=int), gauss_ids: wp.array(dtype=int), rec: wp.array(dtype=vec16),
     background: wp.vec3, occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
     out_depth: wp.array(dtype=float), out_T: wp.array(dtype=float),
     out_last: wp.array(dtype=int), v_rgb: wp.array(dtype=wp.vec3), v_alpha: wp.array(dtype=float),
-    v_depth: wp.array(dtype=float), has_depth: int, run_T: wp.array(dtype=float), run_S: wp.array(dtype=float),
-    g_z: wp.array(dtype=float), row_last: wp.array(dtype=int),
+    v_depth: wp.array(dtype=float), has_depth: int,
     adj_mean2d: wp.array(dtype=wp.vec2), adj_conic: wp.array(dtype=wp.vec3), adj_opacity: wp.array(dtype=float),
     adj_colors: wp.array(dtype=wp.vec3), adj_depth: wp.array(dtype=float),
 ):
-    """Back-to-front adjoint of ``composite`` for one tile: T_i is recovered as T_{i+1} / (1 - α_i).
+    """Back-to-front adjoint of ``composite`` for one tile, in the same 8-pixel runs and masks (the same α,
+    bit for bit): T_i is recovered as T_{i+1} / (1 - α_i).
 
     Per pixel L = Σ α_i T_i f_i + T_N g_T with f_i = v_rgb·c_i + g_z z_i and g_T = v_rgb·bg - ∂L/∂alpha;
     the running suffix S = Σ_{j>i} α_j T_j f_j + T_N g_T gives ∂L/∂α_i = T_i f_i - S / (1 - α_i).
-    Each Gaussian's adjoints are summed over the tile's pixels locally and written once.
+    Each Gaussian's adjoints are summed per lane over the tile's runs, then across the lanes, and written once.
     """
     tile = tile_begin + wp.tid()
     rect = _tile_rect(tile, tiles_x, width, height)
@@ -746,87 +908,150 @@ def composite_backward(
     y1 = rect[3]
     start = starts[tile]
     last_max = start
-    row0 = tile * TILE
+    RT = state8()  # running T
+    RS = state8()  # running suffix S
+    VR = state8()  # v_rgb
+    VG = state8()
+    VB = state8()
+    GZ = state8()  # g_z
+    LR = state8()  # out_last - start
+    rl = ivec16()  # per row: the largest out_last
     for py in range(y0, y1):
         row_max = start
         for px in range(x0, x1):
             p = py * width + px
-            row_max = wp.max(row_max, out_last[p])
-            T = out_T[p]
-            acc = 1.0 - T
+            idx = (py - y0) * 2 + (px - x0) // LANES
+            j = (px - x0) % LANES
+            la = out_last[p]
+            row_max = wp.max(row_max, la)
+            Tf = out_T[p]
+            acc = 1.0 - Tf
             gz = float(0.0)
             g_acc = v_alpha[p]
             if acc >= DEPTH_ALPHA_MIN:
                 gz = v_depth[p] / acc
                 g_acc = g_acc - v_depth[p] * out_depth[p] / acc
-            g_z[p] = gz
-            run_T[p] = T
             bgp = background
             if occl != 0:
                 bgp = bg_px[p]
-            run_S[p] = T * (wp.dot(v_rgb[p], bgp) - g_acc)
-        row_last[row0 + py - y0] = row_max
+            gc = v_rgb[p]
+            RT[idx, j] = Tf
+            RS[idx, j] = Tf * (wp.dot(gc, bgp) - g_acc)
+            VR[idx, j] = gc[0]
+            VG[idx, j] = gc[1]
+            VB[idx, j] = gc[2]
+            GZ[idx, j] = gz
+            LR[idx, j] = float(la - start)
+        rl[py - y0] = row_max
         last_max = wp.max(last_max, row_max)
     for kk in range(last_max - start):
         k = last_max - 1 - kk
         g = gauss_ids[k]
         rv = rec[g]
-        mu = wp.vec2(rv[0], rv[1])
-        q = wp.vec3(rv[2], rv[3], rv[4])
+        mux = rv[0]
+        muy = rv[1]
+        cols = _axis_range_e(mux, rv[7], x0, x1)
+        if cols[1] <= cols[0]:
+            continue
+        rows = _axis_range_e(muy, rv[8], y0, y1)
+        q0 = rv[2]
+        q1 = rv[3]
+        q2 = rv[4]
         o = rv[5]
         thr = rv[6]
-        col = wp.vec3(rv[9], rv[10], rv[11])
+        cr = rv[9]
+        cg = rv[10]
+        cb = rv[11]
         z = rv[12]
-        a_mu = wp.vec2(0.0)
-        a_q = wp.vec3(0.0)
-        a_o = float(0.0)
-        a_c = wp.vec3(0.0)
-        a_z = float(0.0)
+        kr1 = vec8(float(k - start) + 1.0)
+        h0 = (cols[0] - x0) // LANES
+        h1 = (cols[1] - 1 - x0) // LANES + 1
+        xa = x0 + h0 * LANES
+        cm0 = _col_mask(xa, cols[0], cols[1])
+        cm1 = _col_mask(xa + LANES, cols[0], cols[1])
+        dx0 = (LANEF + vec8(float(xa) + 0.5)) - vec8(mux)
+        dx1 = (LANEF + vec8(float(xa + LANES) + 0.5)) - vec8(mux)
+        qa0 = wp.cw_mul(q0 * dx0, dx0)
+        qa1 = wp.cw_mul(q0 * dx1, dx1)
+        qb0 = (2.0 * q1) * dx0
+        qb1 = (2.0 * q1) * dx1
+        # per-lane sums of v_m·dx, v_m·dy, v_m·dx², v_m·dx·dy, v_m·dy² (v_m = ∂L/∂(dᵀQd)), of ∂L/∂o and of the
+        # colour / depth weights
+        s_x = vec8()
+        s_y = vec8()
+        s_xx = vec8()
+        s_xy = vec8()
+        s_yy = vec8()
+        a_o = vec8()
+        a_cr = vec8()
+        a_cg = vec8()
+        a_cb = vec8()
+        a_z = vec8()
         touched = int(0)
-        rows = _axis_range_e(mu[1], rv[8], y0, y1)
-        cols = _axis_range_e(mu[0], rv[7], x0, x1)
         for py in range(rows[0], rows[1]):
-            if k >= row_last[row0 + py - y0]:  # every pixel of the row stopped before k
+            if k >= rl[py - y0]:  # every pixel of the row stopped before k
                 continue
-            dy = float(py) + 0.5 - mu[1]
-            for px in range(cols[0], cols[1]):
-                p = py * width + px
-                if k >= out_last[p]:  # the pixel stopped before k (or k lies outside its used range)
-                    continue
-                dx = float(px) + 0.5 - mu[0]
-                maha = _pair_maha(dx, dy, q)
-                if maha > thr:  # the forward's ellipse test
-                    continue
+            touched = 1
+            dy = float(py) + 0.5 - muy
+            r2 = (py - y0) * 2
+            qc = vec8(q2 * dy * dy)
+            for h in range(h0, h1):
+                idx = r2 + h
+                cm = cm0
+                qa = qa0
+                qb = qb0
+                dx = dx0
+                if h != h0:
+                    cm = cm1
+                    qa = qa1
+                    qb = qb1
+                    dx = dx1
                 if occl != 0:
-                    if z > mesh_depth[p]:
-                        continue
-                G = wp.exp(-0.5 * maha)  # the same α as the forward's _pair_alpha, one exp
-                alpha = wp.min(ALPHA_MAX, o * G)
-                if alpha < ALPHA_MIN:
-                    continue
-                touched = 1
-                one_minus = 1.0 - alpha
-                T = run_T[p] / one_minus
-                w = alpha * T
-                gc = v_rgb[p]
-                f = wp.dot(gc, col)
+                    cm = _occl_mask(cm, z, mesh_depth, py * width, x0 + h * LANES, x1)
+                maha = qa + qb * dy + qc
+                G = _run_exp(-0.5 * maha, thr)
+                oG = o * G
+                alpha = wp.min(vec8(ALPHA_MAX), oG)
+                # counts iff the forward blended it: k below the pixel's used range, in the ellipse, α >= 1/255
+                valid = wp.cw_mul(wp.cw_mul(_step8(vec8(thr) - maha), _step8(alpha - vec8(ALPHA_MIN))),
+                                  wp.cw_mul(_step8(LR[idx] - kr1), cm))
+                inv = vec8(1.0) - valid
+                one_minus = vec8(1.0) - alpha
+                rT = RT[idx]
+                T = _div8(rT, one_minus)
+                w = wp.cw_mul(alpha, T)
+                gr = VR[idx]
+                gg = VG[idx]
+                gb = VB[idx]
+                f = gr * cr + gg * cg + gb * cb
+                gzv = GZ[idx]
                 if has_depth != 0:  # 0: no depth cotangent (a loss on rgb / alpha only), g_z = 0 everywhere
-                    f = f + g_z[p] * z
-                S = run_S[p]
-                v_a = T * f - S / one_minus
-                run_S[p] = S + w * f
-                run_T[p] = T
-                a_c += w * gc
+                    f = f + gzv * z
+                S = RS[idx]
+                v_a = wp.cw_mul(T, f) - _div8(S, one_minus)
+                RS[idx] = wp.cw_mul(valid, S + wp.cw_mul(w, f)) + wp.cw_mul(inv, S)
+                RT[idx] = wp.cw_mul(valid, T) + wp.cw_mul(inv, rT)
+                wv = wp.cw_mul(w, valid)
+                a_cr = a_cr + wp.cw_mul(wv, gr)
+                a_cg = a_cg + wp.cw_mul(wv, gg)
+                a_cb = a_cb + wp.cw_mul(wv, gb)
                 if has_depth != 0:
-                    a_z += w * g_z[p]
-                if o * G < ALPHA_MAX:
-                    a_o += v_a * G
-                    v_m = -0.5 * alpha * v_a
-                    a_mu += wp.vec2(-2.0 * v_m * (q[0] * dx + q[1] * dy), -2.0 * v_m * (q[1] * dx + q[2] * dy))
-                    a_q += wp.vec3(v_m * dx * dx, 2.0 * v_m * dx * dy, v_m * dy * dy)
+                    a_z = a_z + wp.cw_mul(wv, gzv)
+                # α = o·G below ALPHA_MAX carries gradients to o and the Gaussian's shape
+                va = wp.cw_mul(wp.cw_mul(v_a, valid), vec8(1.0) - _step8(oG - vec8(ALPHA_MAX)))
+                a_o = a_o + wp.cw_mul(va, G)
+                v_m = -0.5 * wp.cw_mul(alpha, va)
+                vmdx = wp.cw_mul(v_m, dx)
+                s_x = s_x + vmdx
+                s_y = s_y + v_m * dy
+                s_xx = s_xx + wp.cw_mul(vmdx, dx)
+                s_xy = s_xy + vmdx * dy
+                s_yy = s_yy + v_m * (dy * dy)
         if touched != 0:
-            adj_mean2d[g] += a_mu
-            adj_conic[g] += a_q
-            adj_opacity[g] += a_o
-            adj_colors[g] += a_c
-            adj_depth[g] += a_z
+            sx = _hsum8(s_x)
+            sy = _hsum8(s_y)
+            adj_mean2d[g] += wp.vec2(-2.0 * (q0 * sx + q1 * sy), -2.0 * (q1 * sx + q2 * sy))
+            adj_conic[g] += wp.vec3(_hsum8(s_xx), 2.0 * _hsum8(s_xy), _hsum8(s_yy))
+            adj_opacity[g] += _hsum8(a_o)
+            adj_colors[g] += wp.vec3(_hsum8(a_cr), _hsum8(a_cg), _hsum8(a_cb))
+            adj_depth[g] += _hsum8(a_z)
