@@ -82,7 +82,9 @@ def test_weight_gradient_matches_dense_and_finite_differences():
     w2c, K = _cam()
     g = torch.Generator().manual_seed(0)
     vr, vd = torch.randn(H, W, 3, generator=g), torch.randn(H, W, generator=g)
-    w0 = torch.tensor([0.8, 0.4, 0.6])
+    # part 2's weight > 1: opacities above 1, whose cut-off lies beyond the polynomial exp's domain (the
+    # compositing runs take the per-lane exp for them, kernels.EXP8_MAX_THR)
+    w0 = torch.tensor([0.8, 0.4, 1.6])
 
     def loss(fn, w, dt, grads=False):
         p = [s[k].to(dt).clone().requires_grad_(grads) for k in ARGS]

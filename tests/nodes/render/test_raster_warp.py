@@ -392,3 +392,26 @@ def test_antialiased_mode_matches_the_compensated_dense_reference():
         assert_grad_close(got, want, f"antialiased {name}")
     with pytest.raises(InputError, match="antialiased"):
         rasterize(*(s[k] for k in ARGS), w2c, K, W, H, mode="surfel", antialiased=True)
+
+
+def test_run_exp_is_within_1e6_relative_of_exp_on_its_domain():
+    # the compositing runs' polynomial exp (kernels._exp8) against float64 exp on every α >= 1/255 argument
+    # of an opacity <= 1 ([-5.6, 0]); below the domain it clamps (those lanes fail the 1/255 test)
+    import warp as wp
+
+    from splatbridge.nodes.render import kernels as K
+
+    @wp.kernel
+    def run_exp(x: wp.array(dtype=K.vec8), out: wp.array(dtype=K.vec8)):
+        i = wp.tid()
+        out[i] = K._exp8(x[i])
+
+    x = np.linspace(-5.6, 0.0, 8 * 20000, dtype=np.float32)
+    xw = wp.array(x.reshape(-1, 8), dtype=K.vec8, device="cpu")
+    out = wp.zeros_like(xw)
+    wp.launch(run_exp, xw.shape[0], [xw], [out], device="cpu")
+    rel = np.abs(out.numpy().reshape(-1).astype(np.float64) / np.exp(x.astype(np.float64)) - 1.0)
+    assert float(rel.max()) <= 1e-6, float(rel.max())
+    low = wp.array(np.full((1, 8), -20.0, np.float32), dtype=K.vec8, device="cpu")
+    wp.launch(run_exp, 1, [low], [out], device="cpu")
+    assert np.allclose(out.numpy()[0], np.exp(-5.6), rtol=1e-6)
