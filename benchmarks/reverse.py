@@ -357,6 +357,150 @@ def gearbox_brep(n_samples: int = 20000) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------------------------- prisms (issue 17 item 4)
+
+# developed on: the default gearbox from its CAD tessellation and from the bridge's repaired TSDF mesh;
+# held out (run once, parameters untouched): these templates, all at the node's defaults
+PRISM_HELDOUT = [("geneva_drive", {}), ("planetary_gearbox", {"sun_teeth": 24, "planet_teeth": 15, "module": 1.5,
+                                                               "face_width": 9.0, "sun_rotation_deg": 7.0})]
+
+
+def _cad_face_type(face: dict) -> str:
+    """The CAD face's type as the B-rep would name it: spline flanks (extruded B-spline curves) are 'bspline'."""
+    t = face.get("type")
+    if t == "other" and (face.get("params") or {}).get("occ_type") in ("SurfaceOfExtrusion", "BSplineSurface", "BezierSurface"):
+        return "bspline"
+    return t
+
+
+def score_brep_against_cad(b, mesh, tau: float, n: int = 200000, seed: int = 7) -> dict:
+    """CAD-area coverage (share of area-uniform CAD points within tau of the B-rep) and area-weighted face-type
+    accuracy (share whose nearest B-rep face, within tau, has the CAD face's type), overall and per CAD part."""
+    from scipy.spatial import cKDTree
+
+    from splatbridge.nodes.report.colouring import brep_mesh
+
+    def sample(T, k, rs):  # k area-uniform points and the triangle each lies on
+        a = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+        rng = np.random.default_rng(rs)
+        f = rng.choice(len(T), k, p=a / a.sum())
+        u, v = rng.random(k), rng.random(k)
+        flip = u + v > 1
+        u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+        return T[f, 0] + u[:, None] * (T[f, 1] - T[f, 0]) + v[:, None] * (T[f, 2] - T[f, 0]), f
+
+    bm = brep_mesh(b.shape, relative_tolerance=2e-4)
+    P, f = sample(bm.vertices[bm.faces], n, seed)
+    ptype = np.array([bm.cad_faces[i]["type"] for i in bm.face_cad_id[f]])
+    Q, fc = sample(mesh.vertices[mesh.faces], n // 4, seed + 1)
+    ctype = np.array([_cad_face_type(mesh.cad_faces[i]) if i >= 0 else "none" for i in mesh.face_cad_id[fc]])
+    d, j = cKDTree(P).query(Q)
+    cov = d < tau
+    ok = cov & (ptype[j] == ctype)
+    out = {"coverage": float(cov.mean()), "type_accuracy": float(ok.mean()), "parts": {}, "by_type": {}}
+    part = mesh.face_part[fc]
+    for k in np.unique(part):
+        sel = part == k
+        out["parts"][mesh.part_names[k]] = {"coverage": float(cov[sel].mean()), "type_accuracy": float(ok[sel].mean())}
+    for t in np.unique(ctype):
+        sel = ctype == t
+        out["by_type"][str(t)] = {"area_share": float(sel.mean()), "coverage": float(cov[sel].mean()),
+                                  "type_accuracy": float(ok[sel].mean())}
+    return out
+
+
+def _cpu_all() -> float:
+    import resource
+
+    a, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + c.ru_utime + c.ru_stime
+
+
+def bridge_mesh(cache_dir: str):
+    """The bridge graph's ``repaired`` mesh and its CAD tessellation ``mesh``, run with this cache (cold: minutes)."""
+    from splatbridge.cache import Cache
+    from splatbridge.graph import load_graph
+    from splatbridge.manifest import registry
+    from splatbridge.runner import run_graph
+
+    g = load_graph(Path(__file__).resolve().parents[1] / "graphs" / "bridge.yaml", {"outputs": ["repaired", "mesh"]},
+                   registry=registry())
+    res = run_graph(g, cache=Cache(cache_dir), workers=1)
+    return res.artifact("repaired"), res.artifact("mesh")
+
+
+def prism_case(label: str, mesh, reference) -> tuple[dict, list[str]]:
+    """reverse.prisms on ``mesh`` scored against the CAD tessellation ``reference``: one summary row + part rows."""
+    from splatbridge.nodes.reverse.prisms import prisms
+
+    diag = float(np.linalg.norm(reference.vertices.max(0) - reference.vertices.min(0)))
+    c0, w0 = _cpu_all(), time.perf_counter()
+    try:
+        b = prisms(mesh)
+    except Exception as exc:  # noqa: BLE001  (a failure is a row of the table)
+        return {"case": label, "error": f"{type(exc).__name__}: {exc}"[:300]}, []
+    dc, dw = _cpu_all() - c0, time.perf_counter() - w0
+    sc = score_brep_against_cad(b, reference, BREP_COVER_TAU * diag)
+    i = b.info
+    row = {"case": label, "coverage": sc["coverage"], "type_accuracy": sc["type_accuracy"], "valid": i["is_valid"],
+           "closed": i["is_solid"], "n_prisms": i["n_prisms"], "n_parts": i["n_parts"], "n_faces": i["n_faces"],
+           "surface_types": i["surface_types"], "cpu_s": dc, "wall_s": dw, "by_type": sc["by_type"]}
+    lines = []
+    for p in i["parts"]:
+        ps = sc["parts"].get(p["name"], {})
+        st = ", ".join(f"{k} {v}" for k, v in (p.get("surface_types") or {}).items())
+        lines.append(f"| {label} | {p['name']} | {'yes' if p.get('built') else 'no'} | "
+                     f"{_fmt(ps.get('coverage'))} | {_fmt(ps.get('type_accuracy'))} | {st or '—'} | "
+                     f"{p.get('is_valid', '—')} | {p.get('closed', '—')} | {_fmt(p.get('explained_share'))} | "
+                     f"{_fmt(p.get('fit_tolerance'))} | {p.get('why', '') if not p.get('built') else ''} |")
+    return row, lines
+
+
+def gearbox_prisms(bridge_cache: str | None) -> int:
+    """reverse.prisms on the gearbox (CAD tessellation; the bridge's TSDF mesh with --bridge-cache) and, held out,
+    on PRISM_HELDOUT; prints markdown tables (summary, per part, per CAD face type)."""
+    from splatbridge.nodes.cad import tessellate
+    from splatbridge.nodes.cad.templates import build_template
+
+    cases = []
+    ref = tessellate(build_template("planetary_gearbox"))
+    cases.append(("gearbox, CAD tessellation (dev)", ref, ref))
+    if bridge_cache:
+        rep, ref_b = bridge_mesh(bridge_cache)
+        cases.append(("gearbox, bridge TSDF mesh (dev)", rep, ref_b))
+    for name, opts in PRISM_HELDOUT:
+        m = tessellate(build_template(name, **opts))
+        tag = name + ("" if not opts else " " + ",".join(f"{k}={v}" for k, v in opts.items()))
+        cases.append((f"{tag} (held out)", m, m))
+    rows, part_lines = [], []
+    for label, mesh, reference in cases:
+        row, lines = prism_case(label, mesh, reference)
+        print({k: v for k, v in row.items() if k != "by_type"}, flush=True)
+        rows.append(row)
+        part_lines += lines
+    print(f"\nCAD-area coverage within {100 * BREP_COVER_TAU:g} % of the diagonal; type accuracy: share of the CAD "
+          "area whose nearest B-rep face (within that) has the CAD face's type (extruded spline flanks = bspline)\n")
+    print("| case | CAD-area coverage | face-type accuracy | valid | closed solid per part | prisms / parts | faces "
+          "(plane / cyl / bspline) | CPU s | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['case']} | error: {r['error']} |||||||")
+            continue
+        st = r["surface_types"]
+        print(f"| {r['case']} | {r['coverage']:.3f} | {r['type_accuracy']:.3f} | {r['valid']} | {r['closed']} | "
+              f"{r['n_prisms']} / {r['n_parts']} | {r['n_faces']} ({st.get('plane', 0)} / {st.get('cylinder', 0)} / "
+              f"{st.get('bspline', 0)}) | {r['cpu_s']:.1f} | {r['wall_s']:.1f} |")
+    print("\n| case | part | built | coverage | type accuracy | faces | valid | closed | explained share | fit tol | why not |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(part_lines))
+    print("\n| case | CAD type | area share | coverage | type accuracy |\n|---|---|---|---|---|")
+    for r in rows:
+        for t, v in (r.get("by_type") or {}).items():
+            print(f"| {r['case']} | {t} | {v['area_share']:.3f} | {v['coverage']:.3f} | {v['type_accuracy']:.3f} |")
+    return 0
+
+
 def heldout_report(rows: list[dict], halves: dict, n_samples: int, peers: dict) -> list[str]:
     lines = [f"## reverse: held-out part families ({n_samples} samples per part, seed {HELDOUT_SEED})", "",
              f"{HELDOUT_PARTS} parts from `nodes/cad/part_families.py` (elbows, countersunk plates, blocks with every edge "
@@ -445,10 +589,18 @@ def main(argv=None) -> int:
     ap.add_argument("--brep", action="store_true", help="also build reverse.brep per held-out part (solid? coverage, Chamfer)")
     ap.add_argument("--no-cgal", action="store_true", help="skip CGAL (B-rep runs: the detection table is then ours only)")
     ap.add_argument("--gearbox", action="store_true",
-                    help="only the demo's gearbox straight from its CAD tessellation through reverse.brep (cells, then "
-                         "the fallback); prints solid, coverage and CPU seconds (issue 17 item 4)")
+                    help="reverse.prisms on the demo's gearbox (CAD tessellation, and the bridge's mesh with "
+                         "--bridge-cache) and on the held-out PRISM_HELDOUT templates: coverage, type accuracy, "
+                         "validity, per-part table, CPU (issue 17 item 4)")
+    ap.add_argument("--bridge-cache", default=None,
+                    help="--gearbox: run graphs/bridge.yaml up to its repaired mesh with this cache dir (cold: minutes)")
+    ap.add_argument("--gearbox-brep", action="store_true",
+                    help="the gearbox's CAD tessellation through primitives + reverse.brep (cells, then the fallback): "
+                         "the general path, for comparison")
     args = ap.parse_args(argv)
     if args.gearbox:
+        return gearbox_prisms(args.bridge_cache)
+    if args.gearbox_brep:
         return gearbox_brep()
     n = 2000 if args.tiny else args.n
     kinds = ["plane", "cylinder"] if args.tiny else KINDS

@@ -24,7 +24,9 @@ nodes:
   geometry:   {op: evaluate.mesh, inputs: {pred: repaired, reference: mesh}}
   rsamples:   {op: reverse.mesh_samples, inputs: {mesh: repaired}, params: {n: "${params.rn}"}}
   primitives: {op: reverse.primitives, inputs: {samples: rsamples}, params: {min_points: 0.002}}
-  brep:       {op: reverse.brep, inputs: {primitives: primitives, samples: rsamples}, params: {cells: false}}  # the cell complex finds no trusted solid on the gearbox yet (issue 17) and costs minutes
+  # each gear is a prism: its mid-height profile (lines, arcs, B-spline flanks) extruded, one closed solid per part;
+  # parts that are not prisms go through reverse.brep's General Fuse path on their primitives (issue 17)
+  brep:       {op: reverse.prisms, inputs: {mesh: repaired, primitives: primitives, samples: rsamples}}
   prim_score: {op: evaluate.primitives, inputs: {primitives: primitives, samples: rsamples, reference: mesh}}
   diagnosis:  {op: diagnose.gaussians, inputs: {gaussians: fitted, reference: mesh, cameras: cameras}}
   report:     {op: report.html, inputs: {gt: gt, pred: pred, image_metrics: images, mesh_metrics: geometry,

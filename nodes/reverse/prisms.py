@@ -1,0 +1,851 @@
+"""reverse.prisms: closed B-rep solids for prismatic parts (a planar profile extruded along one axis).
+
+Per part (the mesh's part ids; connected components when it has one part):
+
+1. **Is it a prism?** An axis d such that almost all of the part's area has normals either ⊥ d (side) or ∥ d
+   (the two caps), the caps at two heights, and the side explained by the mid-height profile (below).
+2. **Profile.** The whole mesh is sliced at the part's mid-height (touching parts of an extracted mesh may
+   share one surface there), the slice rasterised at a fine pixel (inside by scan-line parity, a signed
+   distance to the slice segments), each inside pixel labelled with the part of its nearest segment, and
+   the part's zero contours taken with sub-pixel accuracy (skimage ``find_contours``): outer loops and holes.
+3. **Segmentation.** Each loop is cut into straight lines, circular arcs and free-form runs by region growing
+   along the loop (max fit error ``tolerance``). A fit error alone cannot tell an involute flank from an arc
+   (a 20°-involute gear flank of module 2 lies within 0.024 mm of its best circle), so an arc is kept only
+   when it is *anchored*: it spans at least ``min_arc_span_deg``, or it fits (within the tolerance) a circle
+   about the centre of an anchored arc of the same part (tip and root arcs about a bore). Unanchored arcs
+   join the free-form runs, which become B-spline edges.
+4. **Solid.** Edges meet at shared junction points (curve intersections, or projections), the outer wire
+   and the hole wires make a planar face, extruded between the cap heights: a closed solid by construction.
+   Extruded B-spline edges give surfaces of linear extrusion, converted to B-spline surfaces
+   (``ShapeCustom.ConvertToBSpline``); lines give planes, arcs cylinders, the caps planes.
+
+The result is a compound of one solid per prismatic part; parts that are not prisms are reported in
+``info["parts"]`` with the reason (not built).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import numpy as np
+from pydantic import Field
+from scipy.spatial import cKDTree
+
+from splatbridge import InputError, NodeError, node, progress
+from splatbridge.artifacts import BRep, Mesh, Primitives, SurfaceSamples
+
+MAX_PIXELS = 4000  # raster side cap (pixels) per part
+# profile loops smaller than these shares of the part's largest outer loop (islands) or of their outer loop
+# (holes) are dropped: on the bridge's TSDF mesh, mislabelled triangles where gears touch leave islands up to
+# 2.4 % of a planet's profile and holes up to 0.3 % (the true holes: 5 % and 78 %)
+MIN_ISLAND = 0.05
+MIN_HOLE = 0.005
+
+
+# ------------------------------------------------------------------------------------ part geometry
+
+
+def _frame(d: np.ndarray):
+    d = d / np.linalg.norm(d)
+    t = np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0])
+    x = t - (t @ d) * d
+    x /= np.linalg.norm(x)
+    return x, np.cross(d, x), d
+
+
+def part_groups(mesh: Mesh) -> list[tuple[int, str, np.ndarray]]:
+    """[(label, name, face indices)]: by part id when the mesh has several parts, else connected components."""
+    fp = np.asarray(mesh.face_part)
+    ids = np.unique(fp)
+    if len(ids) > 1:
+        return [(int(k), mesh.part_names[k] if k < len(mesh.part_names) else f"part_{k}", np.flatnonzero(fp == k)) for k in ids]
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    # merge coincident vertices (per-face tessellations repeat them) before the face-vertex graph
+    _, vid = np.unique(np.round(mesh.vertices / max(_diag(mesh.vertices), 1e-300) * 1e7).astype(np.int64), axis=0, return_inverse=True)
+    F = vid.reshape(-1)[mesh.faces]
+    nF, nV = len(F), int(F.max()) + 1
+    g = coo_matrix((np.ones(3 * nF), (np.repeat(np.arange(nF), 3), F.reshape(-1))), shape=(nF, nV)).tocsr()
+    n, lab = connected_components(g @ g.T, directed=False)
+    name = mesh.part_names[0] if mesh.part_names else "part"
+    groups = [np.flatnonzero(lab == k) for k in range(n)]
+    groups.sort(key=len, reverse=True)
+    return [(k, name if n == 1 else f"{name}_{k}", g_) for k, g_ in enumerate(groups)]
+
+
+def _diag(V: np.ndarray) -> float:
+    return float(np.linalg.norm(V.max(0) - V.min(0))) if len(V) else 0.0
+
+
+def _tri_normals(T: np.ndarray):
+    c = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    a = 0.5 * np.linalg.norm(c, axis=1)
+    n = c / np.maximum(2 * a, 1e-300)[:, None]
+    return n, a
+
+
+def prism_axis(N: np.ndarray, A: np.ndarray, cap_cos: float, side_sin: float):
+    """(axis d, share of the area whose normal is ∥ d or ⊥ d) maximising that share over candidate axes
+    (eigenvectors of Σ a n nᵀ and the normals of the largest triangles), refined by least squares."""
+    M = (N * A[:, None]).T @ N
+    cands = list(np.linalg.eigh(M)[1].T) + list(N[np.argsort(-A)[:12]])
+    best, share = None, -1.0
+    tot = max(A.sum(), 1e-300)
+    for d in cands:
+        c = np.abs(N @ d)
+        cap, side = c >= cap_cos, c <= side_sin
+        if not cap.any():
+            continue
+        s = float(A[cap | side].sum() / tot)
+        if s > share + 1e-9:
+            best, share = d / np.linalg.norm(d), s
+    if best is None:
+        return None, 0.0
+    c = N @ best
+    cap, side = np.abs(c) >= cap_cos, np.abs(c) <= side_sin
+    Ms = (N[side] * A[side, None]).T @ N[side] - (N[cap] * A[cap, None]).T @ N[cap]
+    d = np.linalg.eigh(Ms)[1][:, 0]
+    d = d if d @ best > 0 else -d
+    c = np.abs(N @ d)
+    return d, float(A[(c >= cap_cos) | (c <= side_sin)].sum() / tot)
+
+
+def _wmedian(x: np.ndarray, w: np.ndarray) -> float:
+    o = np.argsort(x)
+    cw = np.cumsum(w[o])
+    return float(x[o][np.searchsorted(cw, 0.5 * cw[-1])])
+
+
+# ------------------------------------------------------------------------------------ slicing and contours
+
+
+def slice_segments(V: np.ndarray, F: np.ndarray, d: np.ndarray, h: float):
+    """Segments (S, 2, 3) where the plane x·d = h cuts the triangles V[F], and the index of each one's triangle."""
+    hv = V @ d - h
+    hv[np.abs(hv) < 1e-12] = 1e-12  # no vertex exactly on the plane
+    s = hv[F] > 0
+    cut = np.flatnonzero(s.any(1) & ~s.all(1))
+    T, H, S = V[F[cut]], hv[F[cut]], s[cut]
+    # the lone vertex (the one on its own side) and the two edges from it
+    lone = np.where(S.sum(1) == 1, np.argmax(S, 1), np.argmin(S, 1))
+    r = np.arange(len(cut))
+    a, b, c = lone, (lone + 1) % 3, (lone + 2) % 3
+    def cross(i, j):
+        t = (H[r, i] / (H[r, i] - H[r, j]))[:, None]
+        return T[r, i] + t * (T[r, j] - T[r, i])
+    return np.stack([cross(a, b), cross(a, c)], 1), cut
+
+
+def part_contours(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray, hi: np.ndarray, px: float,
+                  seg_normal: np.ndarray | None = None):
+    """Closed sub-pixel contours (lists of (M, 2) uv arrays) of the region inside the slice (segments seg2
+    (S, 2, 2)) whose nearest segment belongs to ``part``, within the window [lo, hi]."""
+    from skimage.measure import find_contours
+
+    W = int(np.ceil((hi[0] - lo[0]) / px)) + 1
+    H = int(np.ceil((hi[1] - lo[1]) / px)) + 1
+    # inside: scan-line parity (crossings left of the window count; right of it do not)
+    a, b = seg2[:, 0], seg2[:, 1]
+    y0, y1 = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    r0 = np.clip(np.ceil((y0 - lo[1]) / px - 0.5), 0, H).astype(np.int64)
+    r1 = np.clip(np.ceil((y1 - lo[1]) / px - 0.5), 0, H).astype(np.int64)  # rows r0 .. r1-1 cross
+    cnt = r1 - r0
+    k = np.repeat(np.arange(len(seg2)), cnt)
+    rows = np.repeat(r0, cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+    yc = lo[1] + (rows + 0.5) * px
+    t = (yc - a[k, 1]) / (b[k, 1] - a[k, 1])
+    xc = a[k, 0] + t * (b[k, 0] - a[k, 0])
+    cols = np.clip(np.ceil((xc - lo[0]) / px - 0.5), 0, W).astype(np.int64)
+    D = np.zeros((H, W + 1), np.int32)
+    np.add.at(D, (rows, cols), 1)
+    inside = (np.cumsum(D, 1)[:, :W] % 2) == 1
+    # distance to the slice and the part of the nearest segment (segments densified to px / 3)
+    L = np.linalg.norm(b - a, axis=1)
+    m = np.maximum(1, np.ceil(L / (px / 3))).astype(np.int64)
+    kk = np.repeat(np.arange(len(seg2)), m + 1)
+    tt = (np.arange((m + 1).sum()) - np.repeat(np.cumsum(m + 1) - (m + 1), m + 1)) / np.repeat(m, m + 1)
+    Q = a[kk] + tt[:, None] * (b[kk] - a[kk])
+    gu, gv = np.meshgrid(lo[0] + (np.arange(W) + 0.5) * px, lo[1] + (np.arange(H) + 0.5) * px)
+    G = np.c_[gu.ravel(), gv.ravel()]
+    tree = cKDTree(Q)
+    dist, j = tree.query(G, workers=1)
+    lab = seg_part[kk[j]]
+    if seg_normal is not None:  # near the slice: the nearest segment that has the pixel on its inner side (where
+        near = np.flatnonzero((dist < 8 * px) & inside.ravel())  # two parts nearly touch, a pixel inside one lies
+        if len(near):  # within a pixel of the other's outline, on its outer side)
+            _, jj = tree.query(G[near], k=24, workers=1)
+            inner = np.einsum("nkc,nkc->nk", G[near][:, None, :] - Q[jj], seg_normal[kk[jj]]) <= 0
+            first = np.where(inner.any(1), np.argmax(inner, 1), 0)
+            lab[near] = seg_part[kk[jj[np.arange(len(near)), first]]]
+    dist = np.minimum(dist.reshape(H, W), 4 * px)
+    lab = lab.reshape(H, W)
+    f = np.where(inside & (lab == part), dist, -dist)
+    f[0, :] = f[-1, :] = f[:, 0] = f[:, -1] = -px  # closed contours only
+    loops = []
+    for c in find_contours(f, 0.0):
+        if len(c) < 8 or np.abs(c[0] - c[-1]).max() > 1e-9:
+            continue
+        uv = np.c_[lo[0] + (c[:-1, 1] + 0.5) * px, lo[1] + (c[:-1, 0] + 0.5) * px]
+        loops.append(uv)
+    return loops, f
+
+
+def _signed_area(P: np.ndarray) -> float:
+    x, y = P[:, 0], P[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def nest_loops(loops: list[np.ndarray], min_area: float):
+    """[(outer loop, [hole loops])] by containment depth (even: outer, odd: hole); loops under min_area dropped."""
+    from matplotlib.path import Path as MPath
+
+    loops = [L for L in loops if abs(_signed_area(L)) >= min_area]
+    paths = [MPath(L) for L in loops]
+    areas = [abs(_signed_area(L)) for L in loops]
+    parent, depth = [], []
+    for i, L in enumerate(loops):
+        cont = [j for j in range(len(loops)) if j != i and areas[j] > areas[i] and paths[j].contains_point(L[0])]
+        depth.append(len(cont))
+        parent.append(min(cont, key=lambda j: areas[j]) if cont else -1)
+    out = []
+    big = max([areas[i] for i in range(len(loops)) if depth[i] % 2 == 0], default=0.0)
+    for i in range(len(loops)):
+        if depth[i] % 2 == 0 and areas[i] >= MIN_ISLAND * big:
+            out.append((loops[i], [loops[j] for j in range(len(loops)) if parent[j] == i and depth[j] % 2 == 1
+                                   and areas[j] >= MIN_HOLE * areas[i]]))
+    return out
+
+
+# ------------------------------------------------------------------------------------ loop segmentation
+
+
+def fit_line(Q: np.ndarray):
+    o = Q.mean(0)
+    _, _, vt = np.linalg.svd(Q - o, full_matrices=False)
+    t = vt[0]
+    res = np.abs((Q - o) @ np.array([-t[1], t[0]]))
+    return (o, t), float(res.max())
+
+
+def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
+    """((centre, radius), max |distance − radius|): algebraic fit + 3 Gauss-Newton steps, or the radius about a
+    given centre."""
+    if centre is not None:
+        r = np.linalg.norm(Q - centre, axis=1)
+        R = float(r.mean())
+        return (np.asarray(centre, float), R), float(np.abs(r - R).max())
+    o = Q.mean(0)
+    X = Q - o
+    A = np.c_[2 * X, np.ones(len(X))]
+    try:
+        sol = np.linalg.lstsq(A, (X ** 2).sum(1), rcond=None)[0]
+    except np.linalg.LinAlgError:
+        return None, math.inf
+    c = sol[:2]
+    R = math.sqrt(max(sol[2] + c @ c, 1e-300))
+    for _ in range(3):
+        v = X - c
+        r = np.linalg.norm(v, axis=1)
+        J = np.c_[-v / np.maximum(r, 1e-300)[:, None], -np.ones(len(X))]
+        step = np.linalg.lstsq(J, -(r - R), rcond=None)[0]
+        c, R = c + step[:2], R + step[2]
+    r = np.linalg.norm(X - c, axis=1)
+    return (c + o, float(abs(R))), float(np.abs(r - abs(R)).max())
+
+
+def _fit_run(Q: np.ndarray, tol: float, rmax: float):
+    """('line'|'arc', params, error) of the simplest fit within tol, or None."""
+    if len(Q) < 3:
+        return None
+    lp, le = fit_line(Q)
+    cp, ce = fit_circle(Q)
+    arc_ok = cp is not None and ce <= tol and cp[1] <= rmax
+    # the line unless the arc fits clearly better (a gently curved run within tol of its chord is no line)
+    if le <= tol and not (arc_ok and le > 2 * ce + 0.25 * tol):
+        return ("line", lp, le)
+    if arc_ok:
+        return ("arc", cp, ce)
+    return None
+
+
+CORNER_DEG = 30.0  # a loop point turning more than this (over ±3 tolerances of arc length) is a corner
+
+
+def _grow(Pc: np.ndarray, i: int, end: int, min_pts: int, tol: float, rmax: float) -> int | None:
+    """The largest j <= end such that Pc[i..j] fits a line or an arc within tol (None: not min_pts)."""
+    if i + min_pts > end or _fit_run(Pc[i:i + min_pts + 1], tol, rmax) is None:
+        return None
+    lo, hi, g = i + min_pts, None, min_pts
+    while True:
+        j = min(i + 2 * g, end)
+        if _fit_run(Pc[i:j + 1], tol, rmax) is None:
+            hi = j
+            break
+        lo = j
+        if j == end:
+            break
+        g *= 2
+    if hi is not None:
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if _fit_run(Pc[i:mid + 1], tol, rmax) is None:
+                hi = mid
+            else:
+                lo = mid
+    return lo
+
+
+def loop_corners(P: np.ndarray, tol: float, corner_deg: float = CORNER_DEG) -> np.ndarray:
+    """Indices of the corners of a closed loop: local maxima of the turning angle over ±3 tolerances."""
+    n = len(P)
+    step = float(np.median(np.linalg.norm(np.diff(np.r_[P, P[:1]], axis=0), axis=1)))
+    k = max(2, int(round(3 * tol / max(step, 1e-300))))
+    u1, u2 = P - np.roll(P, k, 0), np.roll(P, -k, 0) - P
+    turn = np.abs(np.arctan2(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0], (u1 * u2).sum(1)))
+    from scipy.ndimage import maximum_filter1d
+
+    peak = (turn >= np.deg2rad(corner_deg)) & (turn >= maximum_filter1d(turn, 2 * k + 1, mode="wrap"))
+    idx = np.flatnonzero(peak)
+    if len(idx) > 1:  # plateaus: keep the first of each run within k
+        keep = np.r_[True, np.diff(idx) > k]
+        if idx[-1] - idx[0] >= n - k:
+            keep[0] = False if len(idx) > 1 and keep[1:].any() else keep[0]
+        idx = idx[keep]
+    return idx if len(idx) else np.array([int(np.argmax(turn))])
+
+
+def segment_loop(P: np.ndarray, tol: float, min_len: float, rmax: float):
+    """Cut a closed loop P (n, 2) at its corners, then each piece into runs of lines, arcs and free points by
+    greedy region growing; returns (P rolled to start at a corner, runs [{kind: line|arc|free, idx: (i0, i1)
+    into the closed loop (index n = 0), params}])."""
+    n = len(P)
+    corners = loop_corners(P, tol)
+    P = np.roll(P, -int(corners[0]), 0)
+    cuts = list(np.sort((corners - corners[0]) % n)) + [n]
+    Pc = np.r_[P, P[:1]]  # closed: index n is the start again
+    step = float(np.median(np.linalg.norm(np.diff(Pc, axis=0), axis=1)))
+    min_pts = max(4, int(math.ceil(min_len / max(step, 1e-300))))
+    runs = []
+    for a, end in zip(cuts[:-1], cuts[1:]):
+        i, free_from = a, None
+        while i < end:
+            best = _grow(Pc, i, end, min_pts, tol, rmax)
+            if best is None:
+                if free_from is None:
+                    free_from = i
+                i += 1
+                continue
+            if free_from is not None:
+                runs.append({"kind": "free", "idx": (free_from, i)})
+                free_from = None
+            kind, prm, err = _fit_run(Pc[i:best + 1], tol, rmax)
+            runs.append({"kind": kind, "idx": (i, best), "params": prm, "err": err})
+            i = best
+        if free_from is not None:
+            runs.append({"kind": "free", "idx": (free_from, end)})
+    merged = []  # free runs on both sides of a corner stay apart (the corner is a junction)
+    for r in runs:
+        if merged and r["kind"] == "free" and merged[-1]["kind"] == "free" and r["idx"][0] not in cuts:
+            merged[-1]["idx"] = (merged[-1]["idx"][0], r["idx"][1])
+        else:
+            merged.append(r)
+    return P, merged
+
+
+def _arc_span(Q: np.ndarray, c: np.ndarray) -> float:
+    a = np.unwrap(np.arctan2(Q[:, 1] - c[1], Q[:, 0] - c[0]))
+    return float(abs(a[-1] - a[0]))
+
+
+def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span: float):
+    """Keep an arc when it spans >= min_span (rad) or fits, within tol, a circle about an anchored arc's
+    centre (refit about it); other arcs become free-form. Adjacent free runs are merged. In place."""
+    centres = []
+    for P, runs in loops:
+        Pc = np.r_[P, P[:1]]
+        for r in runs:
+            if r["kind"] == "arc":
+                Q = Pc[r["idx"][0]:r["idx"][1] + 1]
+                r["span"] = _arc_span(Q, r["params"][0])
+                if r["span"] >= min_span:
+                    r["anchored"] = "span"
+                    centres.append(r["params"][0])
+    for P, runs in loops:
+        Pc = np.r_[P, P[:1]]
+        for r in runs:
+            if r["kind"] not in ("arc", "line") or r.get("anchored"):
+                continue
+            Q = Pc[r["idx"][0]:r["idx"][1] + 1]
+            # a short line tangent to a circle about an anchor fits both (a ring gear's 1.4 mm tip lies 0.005 mm
+            # from its chord): the concentric arc wins when it fits at least as well
+            lim = tol if r["kind"] == "arc" else r["err"]
+            for c in centres:
+                prm, err = fit_circle(Q, c)
+                if err <= lim:
+                    r["kind"], r["params"], r["err"], r["anchored"] = "arc", prm, err, "concentric"
+                    break
+            else:
+                if r["kind"] == "arc":
+                    r["kind"] = "free"
+        merged = []
+        for r in runs:
+            if merged and r["kind"] == "free" and merged[-1]["kind"] == "free":
+                merged[-1]["idx"] = (merged[-1]["idx"][0], r["idx"][1])
+            else:
+                merged.append(r)
+        if len(merged) > 1 and merged[0]["kind"] == "free" and merged[-1]["kind"] == "free":
+            # wrap round: the last free run continues into the first; roll the loop so they are one
+            pass
+        runs[:] = merged
+
+
+# ------------------------------------------------------------------------------------ junctions and edges
+
+
+def _project(kind, prm, p):
+    if kind == "line":
+        o, t = prm
+        return o + ((p - o) @ t) * t
+    c, R = prm
+    v = p - c
+    return c + R * v / max(np.linalg.norm(v), 1e-300)
+
+
+def _intersections(k1, p1, k2, p2):
+    out = []
+    if k1 == "line" and k2 == "line":
+        (o1, t1), (o2, t2) = p1, p2
+        den = t1[0] * t2[1] - t1[1] * t2[0]
+        if abs(den) > 1e-9:
+            s = ((o2 - o1)[0] * t2[1] - (o2 - o1)[1] * t2[0]) / den
+            out.append(o1 + s * t1)
+        return out
+    if k1 == "arc" and k2 == "line":
+        k1, p1, k2, p2 = k2, p2, k1, p1
+    if k1 == "line":
+        (o, t), (c, R) = p1, p2
+        w = o - c
+        b, cc = w @ t, w @ w - R * R
+        disc = b * b - cc
+        if disc >= 0:
+            out += [o + (-b + sg * math.sqrt(disc)) * t for sg in (1, -1)]
+        return out
+    (c1, r1), (c2, r2) = p1, p2
+    dv = c2 - c1
+    dd = float(np.linalg.norm(dv))
+    if dd < 1e-12 or dd > r1 + r2 or dd < abs(r1 - r2):
+        return out
+    a = (r1 * r1 - r2 * r2 + dd * dd) / (2 * dd)
+    hh = math.sqrt(max(r1 * r1 - a * a, 0.0))
+    m = c1 + a * dv / dd
+    perp = np.array([-dv[1], dv[0]]) / dd
+    return [m + hh * perp, m - hh * perp]
+
+
+def junction(ra: dict, rb: dict, p: np.ndarray, tol: float) -> np.ndarray:
+    """The shared end point of run ra and the next run rb near loop point p."""
+    a_an, b_an = ra["kind"] != "free", rb["kind"] != "free"
+    if a_an and b_an:
+        xs = _intersections(ra["kind"], ra["params"], rb["kind"], rb["params"])
+        if xs:
+            x = min(xs, key=lambda q: np.linalg.norm(q - p))
+            if np.linalg.norm(x - p) <= 4 * tol:
+                return x
+        return 0.5 * (_project(ra["kind"], ra["params"], p) + _project(rb["kind"], rb["params"], p))
+    if a_an:
+        return _project(ra["kind"], ra["params"], p)
+    if b_an:
+        return _project(rb["kind"], rb["params"], p)
+    return p
+
+
+def _free_points(Q: np.ndarray, J0: np.ndarray, J1: np.ndarray, tol: float, spacing: float) -> np.ndarray:
+    """Smoothed points along a free run for B-spline interpolation, ends pinned to J0 / J1."""
+    from scipy.interpolate import splev, splprep
+
+    L = float(np.linalg.norm(np.diff(Q, axis=0), axis=1).sum())
+    m = int(np.clip(round(L / spacing), 2, 40))
+    if len(Q) >= 6:
+        _, keep = np.unique(np.round(Q / 1e-9), axis=0, return_index=True)
+        Qk = Q[np.sort(keep)]
+        try:
+            tck, _ = splprep([Qk[:, 0], Qk[:, 1]], s=len(Qk) * (tol / 3) ** 2, k=3)
+            x, y = splev(np.linspace(0, 1, m + 1), tck)
+            S = np.c_[x, y]
+        except (ValueError, TypeError):
+            S = Q[np.linspace(0, len(Q) - 1, m + 1).round().astype(int)]
+    else:
+        S = Q[np.linspace(0, len(Q) - 1, min(m, len(Q) - 1) + 1).round().astype(int)]
+    S[0], S[-1] = J0, J1
+    return S
+
+
+def loop_wire(P: np.ndarray, runs: list[dict], tol: float, to3d, free_spacing: float):
+    """OCP wire of one segmented loop; returns (wire, [edge kinds])."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeWire
+    from OCP.GC import GC_MakeArcOfCircle, GC_MakeSegment
+    from OCP.GeomAPI import GeomAPI_Interpolate
+    from OCP.gp import gp_Ax2, gp_Circ, gp_Dir, gp_Pnt
+    from OCP.collections import HArray1_gp_Pnt as TColgp_HArray1OfPnt
+
+    n = len(P)
+    Pc = np.r_[P, P[:1]]
+
+    def pnt(q):
+        return gp_Pnt(*map(float, to3d(q)))
+
+    wm = BRepBuilderAPI_MakeWire()
+    kinds = []
+    if len(runs) == 1 and runs[0]["kind"] == "arc":  # one full circle
+        c, R = runs[0]["params"]
+        ax = to3d(c)
+        circ = gp_Circ(gp_Ax2(gp_Pnt(*map(float, ax)), gp_Dir(*map(float, to3d.normal))), float(R))
+        wm.Add(BRepBuilderAPI_MakeEdge(circ).Edge())
+        return wm.Wire(), ["arc"]
+    if all(r["kind"] == "free" for r in runs):
+        runs = [{"kind": "free", "idx": (0, n // 2)}, {"kind": "free", "idx": (n // 2, n)}]
+    J = [junction(runs[r - 1], runs[r], Pc[runs[r]["idx"][0]], tol) for r in range(len(runs))]
+    for r, run in enumerate(runs):
+        i0, i1 = run["idx"]
+        J0, J1 = J[r], J[(r + 1) % len(runs)]
+        if np.linalg.norm(J1 - J0) <= 1e-9:
+            continue
+        Q = Pc[i0:i1 + 1]
+        if run["kind"] == "line":
+            curve = GC_MakeSegment(pnt(J0), pnt(J1)).Value()
+        elif run["kind"] == "arc":
+            c, R = run["params"]
+            q = Q[len(Q) // 2]
+            M = c + R * (q - c) / max(np.linalg.norm(q - c), 1e-300)
+            curve = GC_MakeArcOfCircle(pnt(J0), pnt(M), pnt(J1)).Value()
+        else:
+            S = _free_points(Q, J0, J1, tol, free_spacing)
+            arr = TColgp_HArray1OfPnt(1, len(S))
+            for k, q in enumerate(S):
+                arr.SetValue(k + 1, pnt(q))
+            ip = GeomAPI_Interpolate(arr, False, 1e-9)
+            ip.Perform()
+            if not ip.IsDone():
+                raise NodeError("reverse.prisms: B-spline interpolation of a free-form run failed")
+            curve = ip.Curve()
+        e = BRepBuilderAPI_MakeEdge(curve)
+        if not e.IsDone():
+            raise NodeError(f"reverse.prisms: could not make a {run['kind']} edge")
+        wm.Add(e.Edge())
+        if not wm.IsDone():
+            raise NodeError(f"reverse.prisms: a {run['kind']} edge does not connect to the wire (error {wm.Error()})")
+        kinds.append("bspline" if run["kind"] == "free" else run["kind"])
+    return wm.Wire(), kinds
+
+
+class _To3D:
+    def __init__(self, o, x, y, normal):
+        self.o, self.x, self.y, self.normal = o, x, y, normal
+
+    def __call__(self, q):
+        return self.o + q[0] * self.x + q[1] * self.y
+
+
+def _surface_type(face) -> str:
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.GeomAbs import GeomAbs_SurfaceType as T
+
+    names = {T.GeomAbs_Plane: "plane", T.GeomAbs_Cylinder: "cylinder", T.GeomAbs_Cone: "cone",
+             T.GeomAbs_Sphere: "sphere", T.GeomAbs_Torus: "torus", T.GeomAbs_BSplineSurface: "bspline",
+             T.GeomAbs_SurfaceOfExtrusion: "extrusion"}
+    return names.get(BRepAdaptor_Surface(face, True).GetType(), "other")
+
+
+def shape_report(shape) -> dict:
+    """faces by OCP surface type, BRepCheck validity, free edges, volume, area."""
+    from OCP.BRepCheck import BRepCheck_Analyzer
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+    from OCP.ShapeAnalysis import ShapeAnalysis_FreeBounds
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    types: dict[str, int] = {}
+    exp = TopExp_Explorer(shape, TopAbs_FACE)
+    nf = 0
+    while exp.More():
+        t = _surface_type(TopoDS.Face(exp.Current()))
+        types[t] = types.get(t, 0) + 1
+        nf += 1
+        exp.Next()
+    fb = ShapeAnalysis_FreeBounds(shape, 1e-7, False, False)
+    free = 0
+    for comp in (fb.GetClosedWires(), fb.GetOpenWires()):
+        e = TopExp_Explorer(comp, TopAbs_EDGE)
+        while e.More():
+            free += 1
+            e.Next()
+    vp, sp = GProp_GProps(), GProp_GProps()
+    BRepGProp.VolumeProperties_s(shape, vp)
+    BRepGProp.SurfaceProperties_s(shape, sp)
+    return {"n_faces": nf, "surface_types": dict(sorted(types.items())), "is_valid": bool(BRepCheck_Analyzer(shape).IsValid()),
+            "free_edges": free, "volume": float(vp.Mass()), "area": float(sp.Mass())}
+
+
+def extrude_profile(outer: tuple, holes: list[tuple], tol: float, to3d, height: float, free_spacing: float):
+    """Planar face from the outer and hole loops (each (P, runs)), extruded by ``height`` along to3d.normal;
+    extruded B-spline faces converted to B-spline surfaces. Returns (solid, edge kinds)."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakePrism
+    from OCP.ShapeCustom import ShapeCustom
+    from OCP.ShapeFix import ShapeFix_Shape
+    from OCP.gp import gp_Ax3, gp_Dir, gp_Pln, gp_Pnt, gp_Vec
+
+    kinds: list[str] = []
+    wo, k = loop_wire(*outer, tol, to3d, free_spacing)
+    kinds += k
+    pln = gp_Pln(gp_Ax3(gp_Pnt(*map(float, to3d.o)), gp_Dir(*map(float, to3d.normal)), gp_Dir(*map(float, to3d.x))))
+    fm = BRepBuilderAPI_MakeFace(pln, wo, True)
+    if not fm.IsDone():
+        raise NodeError("reverse.prisms: the outer profile wire gives no face")
+    for h in holes:
+        wh, k = loop_wire(*h, tol, to3d, free_spacing)
+        kinds += k
+        fm.Add(wh)
+    face = fm.Face()
+    fix = ShapeFix_Shape(face)  # wire orientations (outer counter-clockwise, holes clockwise about the normal)
+    fix.Perform()
+    face = fix.Shape()
+    solid = BRepPrimAPI_MakePrism(face, gp_Vec(*map(float, to3d.normal * height))).Shape()
+    solid = ShapeCustom.ConvertToBSpline_s(solid, True, False, False, False)
+    return solid, kinds
+
+
+# ------------------------------------------------------------------------------------ the node
+
+
+def _first_solid(shape):
+    from OCP.TopAbs import TopAbs_SOLID
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    exp = TopExp_Explorer(shape, TopAbs_SOLID)
+    return TopoDS.Solid(exp.Current()) if exp.More() else None
+
+
+AXIS_MIN_SHARE = 0.5  # below this share of normals along / across the best axis a part is not tried at all
+
+
+def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
+    """(axis d, info, why-not or None): the prism axis and the two cap heights (area-weighted medians of the
+    heights of the triangles facing up / down)."""
+    d, share = prism_axis(N, A, cap_cos, side_sin)
+    info = {"prism": False, "axis_share": round(share, 4)}
+    if d is None or share < AXIS_MIN_SHARE:
+        return d, info, (f"{100 * share:.1f} % of its area has normals along or across one axis "
+                         f"(at least {100 * AXIS_MIN_SHARE:.0f} % to try it)")
+    c, h = N @ d, C @ d
+    top, bot = c >= cap_cos, c <= -cap_cos
+    if not top.any() or not bot.any():
+        return d, info, "no cap on one side"
+    ht, hb = _wmedian(h[top], A[top]), _wmedian(h[bot], A[bot])
+    for _ in range(2):  # refine the axis from the cap planes (points, not normals: noisy normals tilt it)
+        ns, ws = [], []
+        for sel, h0, sg in ((top, ht, 1.0), (bot, hb, -1.0)):
+            m = sel & (np.abs(h - h0) <= 3 * tol)
+            if m.sum() < 3:
+                continue
+            w = A[m] / A[m].sum()
+            o = w @ C[m]
+            _, _, vt = np.linalg.svd((C[m] - o) * np.sqrt(w)[:, None], full_matrices=False)
+            nn = vt[2] if vt[2] @ d > 0 else -vt[2]
+            ns.append(nn * A[m].sum())
+        if not ns:
+            break
+        d = np.sum(ns, 0)
+        d /= np.linalg.norm(d)
+        c, h = N @ d, C @ d
+        top, bot = c >= cap_cos, c <= -cap_cos
+        if not top.any() or not bot.any():
+            return d, info, "no cap on one side"
+        ht, hb = _wmedian(h[top], A[top]), _wmedian(h[bot], A[bot])
+    info.update(axis=[round(float(v), 6) for v in d], heights=[hb, ht])
+    if ht - hb <= 4 * tol:
+        return d, info, "its caps are less than 4 tolerances apart"
+    return d, info, None
+
+
+@node("reverse.prisms", version="1", requires=("build123d",))
+def prisms(
+    mesh: Mesh,
+    primitives: Primitives | None = None,
+    samples: SurfaceSamples | None = None,
+    *,
+    pixel: Annotated[float, Field(gt=0, lt=0.05, description="raster pixel of the mid-height slice, share of the mesh's bbox diagonal")] = 1 / 2000,
+    tolerance: Annotated[float | None, Field(gt=0, description="max profile fit error of a line or arc, scene units; None: per part, max(1.5 pixels, 2x the median distance of its side to its profile); the prism test's band is 3x max(2.5 pixels, 0.15x the median mesh edge) + 2 pixels either way")] = None,
+    cap_cos: Annotated[float, Field(gt=0.5, lt=1, description="a normal is along the axis (cap) when |n·d| >= this")] = 0.9,
+    side_sin: Annotated[float, Field(gt=0, lt=0.5, description="a normal is across the axis (side) when |n·d| <= this")] = 0.3,
+    min_share: Annotated[float, Field(gt=0.5, le=1, description="share of its area a prism must have on its side (on the mid-height profile, between the caps) or its caps (at the two heights, inside the profile); the bridge's TSDF gears: 0.90-0.94 (rounded edges)")] = 0.8,
+    min_arc_span_deg: Annotated[float, Field(gt=0, le=360, description="an arc not concentric with another is kept when it spans at least this (deg); shorter ones are free-form")] = 60.0,
+) -> BRep:
+    """Rebuild prismatic parts as closed solids: profile from the mesh's mid-height slice, lines / arcs / B-splines, extruded.
+
+    Parts that are not prisms: when ``primitives`` and ``samples`` (reverse.primitives on the same surface) are
+    given, the primitives lying on those parts go through reverse.brep's General Fuse path (``info["fallback"]``);
+    otherwise they are only reported.
+
+    info: method "prisms", parts [{part, name, prism, why (not a prism), axis, heights, loops, edges (by
+    kind), surface_types, is_valid, closed, volume, area}], n_parts, n_prisms, is_solid (every part a valid
+    closed solid), is_valid, n_faces, surface_types, free_edges, area, pixel, tolerance.
+    """
+    V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+    if len(F) == 0 or len(V) < 3:
+        raise InputError("reverse.prisms: input 'mesh' has no triangles")
+    if not np.isfinite(V).all():
+        raise InputError(f"reverse.prisms: input 'mesh' has {int((~np.isfinite(V)).any(1).sum())} non-finite vertices")
+    diag = _diag(V)
+    if diag <= 0:
+        raise InputError("reverse.prisms: input 'mesh' is degenerate (zero-size bounding box)")
+    T = V[F]
+    N, A = _tri_normals(T)
+    if A.sum() <= 0:
+        raise InputError("reverse.prisms: input 'mesh' has zero area")
+    px = pixel * diag
+    medge = float(np.median(np.linalg.norm(T[:, 1] - T[:, 0], axis=1)))
+    tol = tolerance if tolerance is not None else max(2.5 * px, 0.15 * medge)
+    groups = part_groups(mesh)
+    face_label = np.empty(len(F), np.int64)
+    for lab, _, fi in groups:
+        face_label[fi] = lab
+    import build123d as bd
+    from OCP.BRep import BRep_Builder
+    from OCP.TopoDS import TopoDS_Compound
+
+    comp, builder = TopoDS_Compound(), BRep_Builder()
+    builder.MakeCompound(comp)
+    parts = []
+    n_solids = 0
+    for gi, (lab, name, fi) in enumerate(groups):
+        progress(gi, len(groups), f"part {name}")
+        if A[fi].sum() < 1e-6 * A.sum():
+            continue
+        d, info, why = part_axis_and_caps(N[fi], A[fi], T[fi].mean(1), tol=tol, cap_cos=cap_cos, side_sin=side_sin)
+        info = {"part": int(lab), "name": name, **info}
+        parts.append(info)
+        if why is not None:
+            info["why"] = why
+            continue
+        hb, ht = info["heights"]
+        hm = 0.5 * (hb + ht)
+        seg, tri = slice_segments(V, F, d, hm)
+        x, y, _ = _frame(d)
+        seg2 = np.stack([seg @ x, seg @ y], -1)
+        mine = face_label[tri] == lab
+        if not mine.any():
+            info["why"] = "its mid-height slice is empty"
+            continue
+        P2 = seg2[mine].reshape(-1, 2)
+        lo, hi = P2.min(0) - 6 * px, P2.max(0) + 6 * px
+        pxp = max(px, float((hi - lo).max()) / MAX_PIXELS)
+        near = (seg2[:, :, 1].max(1) >= lo[1] - 8 * pxp) & (seg2[:, :, 1].min(1) <= hi[1] + 8 * pxp)  # rows: parity needs all crossings
+        n2 = np.stack([N[tri] @ x, N[tri] @ y], -1)  # outward in-plane normal of each segment
+        n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-300)
+        loops, field = part_contours(seg2[near], face_label[tri][near], lab, lo, hi, pxp, n2[near])
+        nested = nest_loops(loops, min_area=(10 * pxp) ** 2)
+        if not nested:
+            info["why"] = "no closed profile loop at mid-height"
+            continue
+        # a prism's surface is its side (on the profile, between the caps) and its caps (at the two heights,
+        # inside the profile): the share of the part's area that is either
+        allp = np.concatenate([L for o_, hs in nested for L in [o_, *hs]])
+        Cp = T[fi].mean(1)
+        cu, cv, ch = Cp @ x, Cp @ y, Cp @ d
+        band = 3 * tol + 2 * pxp
+        dprof = cKDTree(allp).query(np.c_[cu, cv])[0]
+        on_side = (dprof <= band) & (ch >= hb - band) & (ch <= ht + band)
+        # the profile fit tolerance follows the surface's own scatter about its profile: 2x the median distance
+        # of the side's triangle centroids to it (CAD tessellation 0.02 mm, the bridge's TSDF gears 0.18-0.21 mm)
+        ftol = tolerance if tolerance is not None else max(1.5 * pxp, 2 * float(np.median(dprof[on_side])) if on_side.any() else tol)
+        info["fit_tolerance"] = ftol
+        ii = np.clip(np.round((cv - lo[1]) / pxp - 0.5).astype(np.int64), 0, field.shape[0] - 1)
+        jj = np.clip(np.round((cu - lo[0]) / pxp - 0.5).astype(np.int64), 0, field.shape[1] - 1)
+        on_cap = ((np.abs(ch - hb) <= band) | (np.abs(ch - ht) <= band)) & (field[ii, jj] > -3.5 * pxp)
+        prof_share = float(A[fi][on_side | on_cap].sum() / A[fi].sum())
+        info["explained_share"] = round(prof_share, 4)
+        if prof_share < min_share:
+            info["why"] = (f"{100 * prof_share:.1f} % of its area lies on the extrusion of its mid-height profile "
+                           f"between its two caps (at least {100 * min_share:.0f} % needed): not one prism")
+            continue
+        segd = []
+        for outer, holes in nested:
+            segd.append([segment_loop(L, ftol, 4 * ftol, 50 * diag) for L in [outer, *holes]])
+        flat = [lr for grp in segd for lr in grp]
+        anchor_arcs(flat, ftol, np.deg2rad(min_arc_span_deg))
+        to3d = _To3D(hb * d, x, y, d)
+        info.update(loops=sum(len(g) for g in segd), prism=True)
+        edges: dict[str, int] = {}
+        solids = []
+        try:
+            for grp in segd:
+                solid, kinds = extrude_profile(grp[0], grp[1:], ftol, to3d, ht - hb, 40 * pxp)
+                for k in kinds:
+                    edges[k] = edges.get(k, 0) + 1
+                solids.append(solid)
+        except (NodeError, RuntimeError) as exc:
+            info.update(prism=True, built=False, why=f"building the extrusion failed: {exc}")
+            continue
+        rep = {"n_faces": 0, "surface_types": {}, "is_valid": True, "free_edges": 0, "volume": 0.0, "area": 0.0}
+        for s in solids:
+            r = shape_report(s)
+            rep["n_faces"] += r["n_faces"]
+            for k, v in r["surface_types"].items():
+                rep["surface_types"][k] = rep["surface_types"].get(k, 0) + v
+            rep["is_valid"] &= r["is_valid"]
+            rep["free_edges"] += r["free_edges"]
+            rep["volume"] += r["volume"]
+            rep["area"] += r["area"]
+            builder.Add(comp, s)
+            n_solids += 1
+        info.update(built=True, edges=dict(sorted(edges.items())), **rep,
+                    closed=bool(rep["free_edges"] == 0 and all(_first_solid(s) is not None for s in solids)))
+    progress(len(groups), len(groups), "done")
+    built = [p for p in parts if p.get("built")]
+    rest = [p for p in parts if not p.get("built")]
+    fallback = None
+    if rest and primitives is not None and samples is not None and primitives.items:
+        fallback = _fallback_brep(primitives, samples, {p["part"] for p in rest}, len(groups) > 1 and len(np.unique(mesh.face_part)) > 1)
+        if fallback.get("shape") is not None:
+            builder.Add(comp, fallback.pop("shape"))
+    if n_solids == 0 and not (fallback and fallback.get("n_faces")):
+        raise NodeError("reverse.prisms: no part is a prism" + (" and reverse.brep on the primitives gave nothing" if fallback else
+                        " (give it primitives and samples for the reverse.brep fallback)") + ": "
+                        + "; ".join(f"{p['name']}: {p.get('why')}" for p in parts))
+    total = shape_report(comp)
+    info = {"method": "prisms", "parts": parts, "n_parts": len(parts), "n_prisms": len(built), "n_solids": n_solids,
+            "is_solid": bool(not rest and all(p["is_valid"] and p["closed"] for p in built)),
+            **total, "face_types": total["surface_types"], "pixel": px, "tolerance": tol,
+            "why_not_solid": "; ".join(f"{p['name']}: {p.get('why')}" for p in rest), "fallback": fallback}
+    info["is_valid"] = bool(all(p["is_valid"] for p in built) and (fallback is None or fallback.get("is_valid", True)))
+    return BRep(bd.Shape.cast(comp), info)
+
+
+def _fallback_brep(primitives: Primitives, samples: SurfaceSamples, labels: set, by_part: bool) -> dict:
+    """reverse.brep (General Fuse path) on the primitives of the parts that are not prisms (most of whose inliers
+    carry one of ``labels`` as part id; all primitives when the mesh has no part ids); {shape, info keys} or why not."""
+    from .brep import brep as reverse_brep
+
+    P = len(samples.points)
+    items = []
+    for it in primitives.items:
+        idx = np.asarray(it["inliers"], np.int64)
+        if len(idx) < 3 or idx.min() < 0 or idx.max() >= P:
+            raise InputError(f"reverse.prisms: input 'primitives' has inliers outside the {P} samples")
+        if not by_part or np.isin(np.bincount(samples.part_id[idx]).argmax(), list(labels)):
+            items.append(it)
+    if not items:
+        return {"n_primitives": 0, "why": "no primitive lies on the parts that are not prisms"}
+    try:
+        b = reverse_brep(Primitives(items, primitives.n_points, []), samples, cells=False)
+    except (NodeError, InputError) as exc:
+        return {"n_primitives": len(items), "why": f"reverse.brep failed: {exc}"[:300]}
+    i = b.info
+    return {"shape": b.shape.wrapped, "n_primitives": len(items), "n_faces": i.get("n_faces"), "is_solid": i.get("is_solid"),
+            "is_valid": i.get("is_valid"), "free_edges": i.get("free_edges"), "method": i.get("method")}
