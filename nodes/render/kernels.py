@@ -682,19 +682,12 @@ def _div8(a: vec8, b: vec8) -> vec8: ...
 
 @wp.func
 def _exp8_lanes(x: vec8) -> vec8:
-    """Warp's exp per lane (a Gaussian whose cut-off lies beyond ``_exp8``'s domain)."""
+    """Warp's exp per lane: the runs of a Gaussian whose cut-off lies beyond ``_exp8``'s domain
+    (thr > EXP8_MAX_THR)."""
     r = vec8()
     for j in range(LANES):
         r[j] = wp.exp(x[j])
     return r
-
-
-@wp.func
-def _run_exp(x: vec8, thr: float) -> vec8:
-    """exp(x) of one run: ``_exp8`` when the Gaussian's cut-off lies in its domain."""
-    if thr <= EXP8_MAX_THR:
-        return _exp8(x)
-    return _exp8_lanes(x)
 
 
 @wp.func
@@ -826,19 +819,24 @@ def composite(
                     cm = cm1
                     qa = qa1
                     qb = qb1
+                om = vec8(1.0)
                 if occl != 0:
-                    cm = _occl_mask(cm, zg, mesh_depth, py * width, x0 + h * LANES, x1)
+                    om = _occl_mask(om, zg, mesh_depth, py * width, x0 + h * LANES, x1)
                 T = Ts[idx]
                 maha = qa + qb * dy + qc
-                alpha = wp.min(vec8(ALPHA_MAX), o * _run_exp(-0.5 * maha, thr))
+                x = -0.5 * maha
+                G = _exp8(x)
+                if thr > EXP8_MAX_THR:
+                    G = _exp8_lanes(x)
+                alpha = wp.min(vec8(ALPHA_MAX), o * G)
                 nT = wp.cw_mul(T, vec8(1.0) - alpha)
                 ok = wp.cw_mul(wp.cw_mul(_step8(vec8(thr) - maha), _step8(alpha - vec8(ALPHA_MIN))),
-                               wp.cw_mul(_step8(T), cm))
+                               wp.cw_mul(_step8(T), wp.cw_mul(cm, om)))
                 stop = wp.cw_mul(ok, vec8(1.0) - _step8(nT - vec8(T_MIN)))
                 act = ok - stop
                 wv = wp.cw_mul(wp.cw_mul(alpha, T), act)
-                Tn = wp.cw_mul(act, nT) + wp.cw_mul(vec8(1.0) - act, wp.cw_mul(T, vec8(1.0) - 2.0 * stop))
-                Ts[idx] = Tn
+                # (no named copy of the new T: a vec8 live into the extras block below costs ~10 %)
+                Ts[idx] = wp.cw_mul(act, nT) + wp.cw_mul(vec8(1.0) - act, wp.cw_mul(T, vec8(1.0) - 2.0 * stop))
                 Rs[idx] = Rs[idx] + cr * wv
                 Gs[idx] = Gs[idx] + cg * wv
                 Bs[idx] = Bs[idx] + cb * wv
@@ -851,7 +849,7 @@ def composite(
                             p = py * width + x0 + h * LANES + j
                             if extras != 0:
                                 out_normal[p] += w * wp.vec3(rv[13], rv[14], rv[15])
-                                if out_median[p] == 0.0 and Tn[j] <= 0.5:
+                                if out_median[p] == 0.0 and Ts[idx, j] <= 0.5:
                                     out_median[p] = zg
                                 if w > best_w[p]:
                                     best_w[p] = w
@@ -1006,15 +1004,19 @@ def composite_backward(
                     qa = qa1
                     qb = qb1
                     dx = dx1
+                om = vec8(1.0)
                 if occl != 0:
-                    cm = _occl_mask(cm, z, mesh_depth, py * width, x0 + h * LANES, x1)
+                    om = _occl_mask(om, z, mesh_depth, py * width, x0 + h * LANES, x1)
                 maha = qa + qb * dy + qc
-                G = _run_exp(-0.5 * maha, thr)
+                x = -0.5 * maha
+                G = _exp8(x)
+                if thr > EXP8_MAX_THR:
+                    G = _exp8_lanes(x)
                 oG = o * G
                 alpha = wp.min(vec8(ALPHA_MAX), oG)
                 # counts iff the forward blended it: k below the pixel's used range, in the ellipse, α >= 1/255
                 valid = wp.cw_mul(wp.cw_mul(_step8(vec8(thr) - maha), _step8(alpha - vec8(ALPHA_MIN))),
-                                  wp.cw_mul(_step8(LR[idx] - kr1), cm))
+                                  wp.cw_mul(_step8(LR[idx] - kr1), wp.cw_mul(cm, om)))
                 inv = vec8(1.0) - valid
                 one_minus = vec8(1.0) - alpha
                 rT = RT[idx]
