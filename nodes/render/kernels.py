@@ -698,7 +698,19 @@ def _step8(x: vec8) -> vec8:
 
 @wp.func
 def _hsum8(v: vec8) -> float:
-    return wp.dot(v, vec8(1.0))
+    """Σ of the 8 lanes, a pairwise tree."""
+    return ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]))
+
+
+# the backward's per-Gaussian sums, one pair of rows (run h0, run h0 + 1) each, in a local matrix: rows indexed
+# by the run keep them in memory as whole vec8 (held as scalars, clang packs them across the sums, not the lanes)
+ACC_X, ACC_Y, ACC_XX, ACC_XY, ACC_YY, ACC_O, ACC_CR, ACC_CG, ACC_CB, ACC_Z = (wp.constant(2 * i) for i in range(10))
+acc8 = wp.types.matrix(shape=(20, LANES), dtype=wp.float32)
+
+
+@wp.func
+def _acc_sum(acc: acc8, row: int) -> float:
+    return _hsum8(acc[row] + acc[row + 1])
 
 
 @wp.func
@@ -975,16 +987,7 @@ def composite_backward(
         qb1 = (2.0 * q1) * dx1
         # per-lane sums of v_m·dx, v_m·dy, v_m·dx², v_m·dx·dy, v_m·dy² (v_m = ∂L/∂(dᵀQd)), of ∂L/∂o and of the
         # colour / depth weights
-        s_x = vec8()
-        s_y = vec8()
-        s_xx = vec8()
-        s_xy = vec8()
-        s_yy = vec8()
-        a_o = vec8()
-        a_cr = vec8()
-        a_cg = vec8()
-        a_cb = vec8()
-        a_z = vec8()
+        sums = acc8()  # row 2·i + h - h0: sum i over run h of the box
         touched = int(0)
         for py in range(rows[0], rows[1]):
             if k >= rl[py - y0]:  # every pixel of the row stopped before k
@@ -1034,26 +1037,27 @@ def composite_backward(
                 RS[idx] = wp.cw_mul(valid, S + wp.cw_mul(w, f)) + wp.cw_mul(inv, S)
                 RT[idx] = wp.cw_mul(valid, T) + wp.cw_mul(inv, rT)
                 wv = wp.cw_mul(w, valid)
-                a_cr = a_cr + wp.cw_mul(wv, gr)
-                a_cg = a_cg + wp.cw_mul(wv, gg)
-                a_cb = a_cb + wp.cw_mul(wv, gb)
+                hh = h - h0
+                sums[ACC_CR + hh] = sums[ACC_CR + hh] + wp.cw_mul(wv, gr)
+                sums[ACC_CG + hh] = sums[ACC_CG + hh] + wp.cw_mul(wv, gg)
+                sums[ACC_CB + hh] = sums[ACC_CB + hh] + wp.cw_mul(wv, gb)
                 if has_depth != 0:
-                    a_z = a_z + wp.cw_mul(wv, gzv)
+                    sums[ACC_Z + hh] = sums[ACC_Z + hh] + wp.cw_mul(wv, gzv)
                 # α = o·G below ALPHA_MAX carries gradients to o and the Gaussian's shape
                 va = wp.cw_mul(wp.cw_mul(v_a, valid), vec8(1.0) - _step8(oG - vec8(ALPHA_MAX)))
-                a_o = a_o + wp.cw_mul(va, G)
+                sums[ACC_O + hh] = sums[ACC_O + hh] + wp.cw_mul(va, G)
                 v_m = -0.5 * wp.cw_mul(alpha, va)
                 vmdx = wp.cw_mul(v_m, dx)
-                s_x = s_x + vmdx
-                s_y = s_y + v_m * dy
-                s_xx = s_xx + wp.cw_mul(vmdx, dx)
-                s_xy = s_xy + vmdx * dy
-                s_yy = s_yy + v_m * (dy * dy)
+                sums[ACC_X + hh] = sums[ACC_X + hh] + vmdx
+                sums[ACC_Y + hh] = sums[ACC_Y + hh] + v_m * dy
+                sums[ACC_XX + hh] = sums[ACC_XX + hh] + wp.cw_mul(vmdx, dx)
+                sums[ACC_XY + hh] = sums[ACC_XY + hh] + vmdx * dy
+                sums[ACC_YY + hh] = sums[ACC_YY + hh] + v_m * (dy * dy)
         if touched != 0:
-            sx = _hsum8(s_x)
-            sy = _hsum8(s_y)
+            sx = _acc_sum(sums, ACC_X)
+            sy = _acc_sum(sums, ACC_Y)
             adj_mean2d[g] += wp.vec2(-2.0 * (q0 * sx + q1 * sy), -2.0 * (q1 * sx + q2 * sy))
-            adj_conic[g] += wp.vec3(_hsum8(s_xx), 2.0 * _hsum8(s_xy), _hsum8(s_yy))
-            adj_opacity[g] += _hsum8(a_o)
-            adj_colors[g] += wp.vec3(_hsum8(a_cr), _hsum8(a_cg), _hsum8(a_cb))
-            adj_depth[g] += _hsum8(a_z)
+            adj_conic[g] += wp.vec3(_acc_sum(sums, ACC_XX), 2.0 * _acc_sum(sums, ACC_XY), _acc_sum(sums, ACC_YY))
+            adj_opacity[g] += _acc_sum(sums, ACC_O)
+            adj_colors[g] += wp.vec3(_acc_sum(sums, ACC_CR), _acc_sum(sums, ACC_CG), _acc_sum(sums, ACC_CB))
+            adj_depth[g] += _acc_sum(sums, ACC_Z)
