@@ -221,12 +221,28 @@ def nest_loops(loops: list[np.ndarray], min_area: float):
 # ------------------------------------------------------------------------------------ loop segmentation
 
 
-def fit_line(Q: np.ndarray):
+# a run's fit error is this quantile of its |residuals|: the bridge's TSDF profile has a few points 2-3x the
+# typical scatter (max: its 0.4 mm tolerance broke every bore and the ring's rim into pieces)
+ERR_QUANTILE = 0.9
+# each part is built at these multiples of its fit tolerance until BRepCheck accepts the solid
+TOL_RETRIES = (1.0, 1.5, 2.5)
+
+
+def _err(res: np.ndarray) -> float:
+    """The fit error of a run: this quantile of |residual| (1: the max)."""
+    a = np.abs(res)
+    if ERR_QUANTILE >= 1:
+        return float(a.max())
+    k = min(len(a) - 1, int(ERR_QUANTILE * len(a)))
+    return float(np.partition(a, k)[k])
+
+
+def fit_line(Q: np.ndarray, rms: bool = False):
     o = Q.mean(0)
     _, _, vt = np.linalg.svd(Q - o, full_matrices=False)
     t = vt[0]
     res = np.abs((Q - o) @ np.array([-t[1], t[0]]))
-    return (o, t), float(res.max())
+    return ((o, t), _err(res)) + ((float(np.sqrt(np.mean(res ** 2))),) if rms else ())
 
 
 def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
@@ -235,7 +251,7 @@ def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
     if centre is not None:
         r = np.linalg.norm(Q - centre, axis=1)
         R = float(r.mean())
-        return (np.asarray(centre, float), R), float(np.abs(r - R).max())
+        return (np.asarray(centre, float), R), _err(r - R)
     o = Q.mean(0)
     X = Q - o
     A = np.c_[2 * X, np.ones(len(X))]
@@ -252,16 +268,25 @@ def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
         step = np.linalg.lstsq(J, -(r - R), rcond=None)[0]
         c, R = c + step[:2], R + step[2]
     r = np.linalg.norm(X - c, axis=1)
-    return (c + o, float(abs(R))), float(np.abs(r - abs(R)).max())
+    return (c + o, float(abs(R))), _err(r - abs(R))
+
+
+# a run that fits both a line and an arc within the tolerance is an arc when the line's RMS exceeds the arc's by
+# this factor (involute flanks: sagitta 0.1-0.2 mm over 3-5 mm, within the tolerance of their chord)
+LINE_RMS_RATIO = 1.25
 
 
 def _fit_run(Q: np.ndarray, tol: float, rmax: float):
     """('line'|'arc', params, error) of the simplest fit within tol, or None."""
     if len(Q) < 3:
         return None
-    lp, le = fit_line(Q)
+    lp, le, lr = fit_line(Q, rms=True)
     cp, ce = fit_circle(Q)
     arc_ok = cp is not None and ce <= tol and cp[1] <= rmax
+    if arc_ok and le <= tol:
+        cr = float(np.sqrt(np.mean((np.linalg.norm(Q - cp[0], axis=1) - cp[1]) ** 2)))
+        if lr > LINE_RMS_RATIO * cr:
+            return ("arc", cp, ce)
     # the line unless the arc fits clearly better (a gently curved run within tol of its chord is no line)
     if le <= tol and not (arc_ok and le > 2 * ce + 0.25 * tol):
         return ("line", lp, le)
@@ -359,19 +384,28 @@ def _arc_span(Q: np.ndarray, c: np.ndarray) -> float:
     return float(abs(a[-1] - a[0]))
 
 
+ANCHOR_SPAN_DEG = 300.0
+
+
 def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span: float):
-    """Keep an arc when it spans >= min_span (rad) or fits, within tol, a circle about an anchored arc's
-    centre (refit about it); other arcs become free-form. Adjacent free runs are merged. In place."""
+    """Keep an arc when it spans >= min_span (rad) or fits, within tol, a circle about the centre of a circle
+    of the part (a loop that is one circle, or an arc of at least ANCHOR_SPAN_DEG: a bore, a rim), refit about
+    it; other arcs become free-form. Adjacent free runs are merged. In place. (Anchors are whole circles only:
+    on the bridge's TSDF mesh the rounded tooth tips are 0.5-2 mm arcs spanning over 60°.)"""
     centres = []
     for P, runs in loops:
         Pc = np.r_[P, P[:1]]
+        cp, ce = fit_circle(P)
+        if cp is not None and ce <= tol:
+            centres.append(cp[0])
         for r in runs:
             if r["kind"] == "arc":
                 Q = Pc[r["idx"][0]:r["idx"][1] + 1]
                 r["span"] = _arc_span(Q, r["params"][0])
                 if r["span"] >= min_span:
                     r["anchored"] = "span"
-                    centres.append(r["params"][0])
+                    if r["span"] >= np.deg2rad(ANCHOR_SPAN_DEG):
+                        centres.append(r["params"][0])
     for P, runs in loops:
         Pc = np.r_[P, P[:1]]
         for r in runs:
@@ -774,27 +808,34 @@ def prisms(
             info["why"] = (f"{100 * prof_share:.1f} % of its area lies on the extrusion of its mid-height profile "
                            f"between its two caps (at least {100 * min_share:.0f} % needed): not one prism")
             continue
-        segd = []
-        for outer, holes in nested:
-            segd.append([segment_loop(L, ftol, 4 * ftol, 50 * diag) for L in [outer, *holes]])
-        flat = [lr for grp in segd for lr in grp]
-        anchor_arcs(flat, ftol, np.deg2rad(min_arc_span_deg))
         to3d = _To3D(hb * d, x, y, d)
-        info.update(loops=sum(len(g) for g in segd), prism=True)
-        edges: dict[str, int] = {}
-        solids = []
-        try:
-            for grp in segd:
-                solid, kinds = extrude_profile(grp[0], grp[1:], ftol, to3d, ht - hb, 40 * pxp)
-                for k in kinds:
-                    edges[k] = edges.get(k, 0) + 1
-                solids.append(solid)
-        except (NodeError, RuntimeError) as exc:
-            info.update(prism=True, built=False, why=f"building the extrusion failed: {exc}")
+        info.update(prism=True)
+        failures = []
+        for factor in TOL_RETRIES:  # a noisy profile can give self-touching wires: retry coarser
+            t_ = ftol * factor
+            segd = [[segment_loop(L, t_, 4 * t_, 50 * diag) for L in [outer, *holes]] for outer, holes in nested]
+            anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg))
+            edges: dict[str, int] = {}
+            solids = []
+            try:
+                for grp in segd:
+                    solid, kinds = extrude_profile(grp[0], grp[1:], t_, to3d, ht - hb, 40 * pxp)
+                    for k in kinds:
+                        edges[k] = edges.get(k, 0) + 1
+                    solids.append(solid)
+            except (NodeError, RuntimeError) as exc:
+                failures.append(f"tolerance x{factor:g}: {exc}")
+                continue
+            reps = [shape_report(s_) for s_ in solids]
+            if all(r["is_valid"] for r in reps) or factor == TOL_RETRIES[-1]:
+                break
+            failures.append(f"tolerance x{factor:g}: BRepCheck invalid")
+        else:
+            info.update(built=False, why="building the extrusion failed: " + "; ".join(failures))
             continue
+        info.update(loops=sum(len(g) for g in segd), tolerance_factor=factor, retries=failures)
         rep = {"n_faces": 0, "surface_types": {}, "is_valid": True, "free_edges": 0, "volume": 0.0, "area": 0.0}
-        for s in solids:
-            r = shape_report(s)
+        for s_, r in zip(solids, reps):
             rep["n_faces"] += r["n_faces"]
             for k, v in r["surface_types"].items():
                 rep["surface_types"][k] = rep["surface_types"].get(k, 0) + v
@@ -802,10 +843,10 @@ def prisms(
             rep["free_edges"] += r["free_edges"]
             rep["volume"] += r["volume"]
             rep["area"] += r["area"]
-            builder.Add(comp, s)
+            builder.Add(comp, s_)
             n_solids += 1
         info.update(built=True, edges=dict(sorted(edges.items())), **rep,
-                    closed=bool(rep["free_edges"] == 0 and all(_first_solid(s) is not None for s in solids)))
+                    closed=bool(rep["free_edges"] == 0 and all(_first_solid(s_) is not None for s_ in solids)))
     progress(len(groups), len(groups), "done")
     built = [p for p in parts if p.get("built")]
     rest = [p for p in parts if not p.get("built")]
