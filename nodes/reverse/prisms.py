@@ -91,16 +91,18 @@ def prism_axis(N: np.ndarray, A: np.ndarray, cap_cos: float, side_sin: float):
     (eigenvectors of Σ a n nᵀ and the normals of the largest triangles), refined by least squares."""
     M = (N * A[:, None]).T @ N
     cands = list(np.linalg.eigh(M)[1].T) + list(N[np.argsort(-A)[:12]])
-    best, share = None, -1.0
+    best, share, key = None, -1.0, None
     tot = max(A.sum(), 1e-300)
     for d in cands:
-        c = np.abs(N @ d)
-        cap, side = c >= cap_cos, c <= side_sin
+        c = N @ d
+        cap, side = np.abs(c) >= cap_cos, np.abs(c) <= side_sin
         if not cap.any():
             continue
         s = float(A[cap | side].sum() / tot)
-        if s > share + 1e-9:
-            best, share = d / np.linalg.norm(d), s
+        # ties (a box: every axis explains all of it): the axis with caps on both sides, the larger caps
+        k = (round(s, 3), float(min(A[c >= cap_cos].sum(), A[c <= -cap_cos].sum())))
+        if key is None or k > key:
+            best, share, key = d / np.linalg.norm(d), s, k
     if best is None:
         return None, 0.0
     c = N @ best

@@ -1,0 +1,95 @@
+"""reverse.prisms: prismatic parts from a mesh -> one closed solid each (profile lines / arcs / B-spline runs, extruded)."""
+
+import build123d as bd
+import numpy as np
+import pytest
+
+from splatbridge import InputError, NodeError
+from splatbridge.artifacts import CadModel, Mesh
+from splatbridge.nodes.cad import gears, tessellate
+from splatbridge.nodes.reverse.prisms import prisms
+
+
+PIXEL = 1 / 700  # coarser than the default 1/2000: seconds, not tens of seconds
+
+
+def _mesh(shapes, names):
+    return tessellate(CadModel(list(shapes), list(names), [[0.6, 0.6, 0.6]] * len(shapes), name="t"))
+
+
+def test_small_gear_is_one_closed_solid_with_bspline_flanks():
+    # 12 teeth (cad.template planetary_gearbox's minimum); at 8-10 teeth the flanks' best arcs span > 60° and are
+    # kept as cylinders (the solid is as valid and as close)
+    z, m, w = 12, 2.0, 5.0
+    gear = gears.external_gear(z, m, w, bore=3.0)
+    b = prisms(_mesh([gear], ["gear"]), pixel=PIXEL)
+    p, = b.info["parts"]
+    assert p["built"] and p["is_valid"] and p["closed"] and b.info["is_solid"]
+    # volume and area against the CAD solid (independent: build123d's exact B-rep)
+    assert p["volume"] == pytest.approx(gear.volume, rel=0.01)
+    assert p["area"] == pytest.approx(gear.area, rel=0.01)
+    st = p["surface_types"]
+    assert st.get("bspline", 0) == 2 * z  # every involute flank one B-spline face
+    assert st.get("plane", 0) >= 2  # the caps (and the short radial flanks below the base circle)
+    assert st.get("cylinder", 0) >= z + 1  # tips (concentric with the bore) and the bore
+    assert "extrusion" not in st and "other" not in st
+    assert p["heights"] == pytest.approx([0.0, w], abs=1e-6)
+    assert abs(abs(p["axis"][2]) - 1) < 1e-9
+
+
+def test_plate_with_hole_and_spline_edge():
+    pts = [(0, 0), (30, 0), (30, 12), (22, 19), (12, 16), (0, 20)]  # the top edge a spline through 3 points
+    edges = [bd.Edge.make_line(bd.Vector(*pts[i], 0), bd.Vector(*pts[i + 1], 0)) for i in range(2)]
+    edges.append(bd.Edge.make_spline([bd.Vector(*q, 0) for q in pts[2:]]))
+    edges.append(bd.Edge.make_line(bd.Vector(*pts[-1], 0), bd.Vector(*pts[0], 0)))
+    hole = bd.Wire([bd.Edge.make_circle(4.0, bd.Plane.XY.offset(0).move(bd.Location((10, 8, 0))))])
+    plate = bd.extrude(bd.Face(bd.Wire(edges), [hole]), 6.0).solids()[0]
+    b = prisms(_mesh([plate], ["plate"]), pixel=PIXEL)
+    p, = b.info["parts"]
+    assert p["built"] and p["is_valid"] and p["closed"]
+    assert p["volume"] == pytest.approx(plate.volume, rel=0.01)
+    st = p["surface_types"]
+    assert st.get("plane") == 2 + 3  # caps + the three straight sides
+    # the hole (one full circle) and the spline edge: B-spline runs, or arcs spanning over 60° where it bends
+    assert st.get("cylinder", 0) >= 1 and st.get("bspline", 0) >= 1
+    assert b.info["n_faces"] == sum(st.values())
+
+
+def test_non_prism_is_reported_and_prism_beside_it_built():
+    cone = bd.Solid.make_cone(8, 3, 10)  # no two caps with a straight side between them
+    block = bd.Pos(40, 0, 0) * bd.Box(10, 8, 4)
+    b = prisms(_mesh([cone, block], ["cone", "block"]), pixel=PIXEL)
+    by = {p["name"]: p for p in b.info["parts"]}
+    assert by["block"]["built"] and by["block"]["closed"]
+    assert by["block"]["volume"] == pytest.approx(320.0, rel=0.01)
+    assert not by["cone"].get("built") and "normals along or across one axis" in by["cone"]["why"]
+    assert b.info["is_solid"] is False and "cone" in b.info["why_not_solid"]
+    with pytest.raises(NodeError, match="no part is a prism"):
+        prisms(_mesh([cone], ["cone"]), pixel=PIXEL)
+
+
+def test_touching_prisms_split_by_part_ids():
+    """Two 10 x 10 x 5 blocks side by side as ONE closed surface (as an extracted mesh merges touching parts):
+    the part ids alone separate them."""
+    import trimesh
+
+    tm = trimesh.creation.box((20, 10, 5))
+    for _ in range(4):
+        tm = tm.subdivide()
+    C = tm.triangles_center
+    mesh = Mesh(tm.vertices, tm.faces, face_part=(C[:, 0] > 0).astype(np.int32), part_names=["left", "right"])
+    b = prisms(mesh, pixel=PIXEL)
+    parts = b.info["parts"]
+    assert [p["name"] for p in parts] == ["left", "right"]
+    for p in parts:
+        assert p["built"] and p["is_valid"] and p["closed"]
+        assert p["volume"] == pytest.approx(500.0, rel=0.04)
+    assert b.info["n_solids"] == 2
+
+
+def test_bad_input():
+    with pytest.raises(InputError, match="no triangles"):
+        prisms(Mesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64)))
+    V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]], float)  # collinear: no area
+    with pytest.raises(InputError, match="zero area"):
+        prisms(Mesh(V, np.array([[0, 1, 2], [1, 2, 3]])))
