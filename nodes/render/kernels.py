@@ -713,6 +713,32 @@ def _acc_sum(acc: acc8, row: int) -> float:
     return _hsum8(acc[row] + acc[row + 1])
 
 
+mat88 = wp.types.matrix(shape=(LANES, LANES), dtype=wp.float32)
+
+# the 8 lane sums of 8 vectors at once (the rows of m): three rounds of even + odd lane pairs, 7 adds and 14
+# shuffles in place of 8 × 7 scalar adds (fixed order: the same bytes on every machine)
+_HSUM8X8_SNIPPET = """
+#pragma clang fp contract(off)
+typedef float v8f_t __attribute__((ext_vector_type(8)));
+v8f_t r[8];
+__builtin_memcpy(r, &m, sizeof(r));
+v8f_t p0 = __builtin_shufflevector(r[0], r[1], 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(r[0], r[1], 1, 3, 5, 7, 9, 11, 13, 15);
+v8f_t p1 = __builtin_shufflevector(r[2], r[3], 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(r[2], r[3], 1, 3, 5, 7, 9, 11, 13, 15);
+v8f_t p2 = __builtin_shufflevector(r[4], r[5], 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(r[4], r[5], 1, 3, 5, 7, 9, 11, 13, 15);
+v8f_t p3 = __builtin_shufflevector(r[6], r[7], 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(r[6], r[7], 1, 3, 5, 7, 9, 11, 13, 15);
+v8f_t q0 = __builtin_shufflevector(p0, p1, 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(p0, p1, 1, 3, 5, 7, 9, 11, 13, 15);
+v8f_t q1 = __builtin_shufflevector(p2, p3, 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(p2, p3, 1, 3, 5, 7, 9, 11, 13, 15);
+v8f_t s = __builtin_shufflevector(q0, q1, 0, 2, 4, 6, 8, 10, 12, 14) + __builtin_shufflevector(q0, q1, 1, 3, 5, 7, 9, 11, 13, 15);
+wp::vec_t<8, wp::float32> out;
+__builtin_memcpy(&out, &s, sizeof(s));
+return out;
+"""
+
+
+@wp.func_native(_HSUM8X8_SNIPPET)
+def _hsum8x8(m: mat88) -> vec8: ...
+
+
 @wp.func
 def _col_mask(xb: int, c0: int, c1: int) -> vec8:
     """1 on the lanes of the run starting at column xb that lie in [c0, c1)."""
@@ -1054,10 +1080,14 @@ def composite_backward(
                 sums[ACC_XY + hh] = sums[ACC_XY + hh] + vmdx * dy
                 sums[ACC_YY + hh] = sums[ACC_YY + hh] + v_m * (dy * dy)
         if touched != 0:
-            sx = _acc_sum(sums, ACC_X)
-            sy = _acc_sum(sums, ACC_Y)
+            m8 = mat88()
+            for i in range(LANES):
+                m8[i] = sums[2 * i] + sums[2 * i + 1]
+            s8 = _hsum8x8(m8)
+            sx = s8[0]
+            sy = s8[1]
             adj_mean2d[g] += wp.vec2(-2.0 * (q0 * sx + q1 * sy), -2.0 * (q1 * sx + q2 * sy))
-            adj_conic[g] += wp.vec3(_acc_sum(sums, ACC_XX), 2.0 * _acc_sum(sums, ACC_XY), _acc_sum(sums, ACC_YY))
-            adj_opacity[g] += _acc_sum(sums, ACC_O)
-            adj_colors[g] += wp.vec3(_acc_sum(sums, ACC_CR), _acc_sum(sums, ACC_CG), _acc_sum(sums, ACC_CB))
+            adj_conic[g] += wp.vec3(s8[2], 2.0 * s8[3], s8[4])
+            adj_opacity[g] += s8[5]
+            adj_colors[g] += wp.vec3(s8[6], s8[7], _acc_sum(sums, ACC_CB))
             adj_depth[g] += _acc_sum(sums, ACC_Z)
