@@ -318,7 +318,7 @@ class _RasterizeFn(torch.autograd.Function):
             comp = SK.surfel_composite
         else:
             shared = [_wp(starts), _wp(ends), _wp(ids), proj.view(proj.rec), int(extras), _wp(part),
-                      int(part_id is not None), bg, _wp(scratch_w)] + modes
+                      int(part_id is not None), bg] + modes
             outs = [_wp(out["rgb"], wp.vec3), _wp(out["alpha"]), _wp(out["depth"]), _wp(out["median_depth"]),
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(T_final), _wp(last)]
             comp = K.composite

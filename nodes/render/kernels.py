@@ -764,7 +764,6 @@ def composite(
     tile_begin: int, tiles_x: int, width: int, height: int,
     starts: wp.array(dtype=int), ends: wp.array(dtype=int), gauss_ids: wp.array(dtype=int),
     rec: wp.array(dtype=vec16), extras: int, part: wp.array(dtype=int), has_part: int, background: wp.vec3,
-    best_w: wp.array(dtype=float),
     occl: int, bg_px: wp.array(dtype=wp.vec3), mesh_depth: wp.array(dtype=float),
     n_parts: int, part_acc: wp.array(dtype=float),
     out_rgb: wp.array(dtype=wp.vec3), out_alpha: wp.array(dtype=float), out_depth: wp.array(dtype=float),
@@ -788,17 +787,22 @@ def composite(
     y1 = rect[3]
     start = starts[tile]
     end = ends[tile]
-    if extras != 0:
-        _clear_tile(rect, width, start, out_T, out_rgb, out_depth, out_median, out_normal, out_part, out_last, best_w)
     Ts = state8()
     Rs = state8()
     Gs = state8()
     Bs = state8()
     Ds = state8()
     Ls = state8()  # k + 1 - start of the last blended Gaussian (exact in float32 below 2^24 pairs per tile)
+    NX = state8()  # extras: normal, median depth (0: not reached), largest weight and its part id
+    NY = state8()
+    NZ = state8()
+    MED = state8()
+    BW = state8()
+    PT = state8()
     dead = ivec32()
     for i in range(2 * TILE):
         Ts[i] = vec8(1.0)
+        PT[i] = vec8(-1.0)
     n_pix = (x1 - x0) * (y1 - y0)
     for k in range(start, end):
         if k > start and (k - start) % 16 == 0:  # every 16 Gaussians: stopped runs, and is the tile done
@@ -829,6 +833,9 @@ def composite(
         cg = rv[10]
         cb = rv[11]
         zg = rv[12]
+        pgf = float(0.0)
+        if extras != 0:
+            pgf = float(part[g])
         h0 = (cols[0] - x0) // LANES
         h1 = (cols[1] - 1 - x0) // LANES + 1
         # per run of the box: column mask, dx, and the row-invariant parts q0·dx² and 2·q1·dx of dᵀQd
@@ -880,20 +887,22 @@ def composite(
                 Bs[idx] = Bs[idx] + cb * wv
                 Ds[idx] = Ds[idx] + zg * wv
                 Ls[idx] = wp.cw_mul(act, vec8(float(k + 1 - start))) + wp.cw_mul(vec8(1.0) - act, Ls[idx])
-                if extras != 0 or n_parts > 0:
+                if extras != 0:
+                    NX[idx] = NX[idx] + rv[13] * wv
+                    NY[idx] = NY[idx] + rv[14] * wv
+                    NZ[idx] = NZ[idx] + rv[15] * wv
+                    med = MED[idx]
+                    # the first blended Gaussian whose new T is <= 0.5 (median 0: not reached yet)
+                    MED[idx] = med + zg * wp.cw_mul(wp.cw_mul(act, _step8(vec8(0.5) - Ts[idx])), _step8(-med))
+                    bw = BW[idx]
+                    up = wp.cw_mul(act, vec8(1.0) - _step8(bw - wv))  # a strictly larger weight
+                    BW[idx] = wp.cw_mul(up, wv) + wp.cw_mul(vec8(1.0) - up, bw)
+                    PT[idx] = up * pgf + wp.cw_mul(vec8(1.0) - up, PT[idx])
+                if n_parts > 0:
                     for j in range(LANES):
                         w = wv[j]
                         if w > 0.0:
-                            p = py * width + x0 + h * LANES + j
-                            if extras != 0:
-                                out_normal[p] += w * wp.vec3(rv[13], rv[14], rv[15])
-                                if out_median[p] == 0.0 and Ts[idx, j] <= 0.5:
-                                    out_median[p] = zg
-                                if w > best_w[p]:
-                                    best_w[p] = w
-                                    out_part[p] = part[g]
-                            if n_parts > 0:
-                                part_acc[part[g] * width * height + p] += w
+                            part_acc[part[g] * width * height + py * width + x0 + h * LANES + j] += w
     for py in range(y0, y1):
         for px in range(x0, x1):
             p = py * width + px
@@ -910,12 +919,12 @@ def composite(
                 out_rgb[p] = rgb + Tf * background
             out_alpha[p] = acc
             out_depth[p] = wp.where(acc >= DEPTH_ALPHA_MIN, Ds[idx, j] / wp.max(acc, 1.0e-8), 0.0)
-            if extras == 0:
-                out_median[p] = 0.0
-                out_normal[p] = wp.vec3(0.0)
+            out_median[p] = MED[idx, j]
+            out_normal[p] = wp.vec3(NX[idx, j], NY[idx, j], NZ[idx, j])
+            if acc < PART_ALPHA_MIN or has_part == 0 or extras == 0:
                 out_part[p] = -1
-            elif acc < PART_ALPHA_MIN or has_part == 0:
-                out_part[p] = -1
+            else:
+                out_part[p] = int(PT[idx, j])
 
 
 @wp.kernel(enable_backward=False)
