@@ -1,11 +1,18 @@
-"""Kernel experiments for issue 19 item 3, measured in one process: today's ``nodes/render`` against variants
-of its ``kernels.py`` made by text substitution, each loaded as its own temporary package (own Warp module),
-interleaved, CPU milliseconds (``time.process_time``) of the 100 k / 512² forward (and backward).
+"""Compositing experiments for issue 19, measured in one process: the scalar per-pixel kernels of wave 5
+(``nodes/render`` at SCALAR_COMMIT, read from git) against today's 8-pixel-run kernels and against variants of
+the scalar ``kernels.py`` made by text substitution, each loaded as its own temporary package (own Warp
+module), interleaved; CPU milliseconds (``time.process_time``) of the 100 k / 512² forward and backward, and
+the compositing launches' own CPU (``threads.last_thread_cpu``).
 
-    python benchmarks/support/raster_variants.py [--threads 1] [--reps 11] [--fwd-only] [--no-extras] VARIANT...
+    python benchmarks/support/raster_variants.py [--threads 1] [--reps 11] [--fwd-only] [--no-extras]
+                                                 [--fit-scene] [VARIANT...]
 
-Variants (only ``span*`` and ``branchless`` keep every byte; the first render of each variant is compared
-with today's: outputs and gradients, ``torch.equal``):
+``--fit-scene``: ``benchmarks/fit_step.py``'s scene (gearbox, 30 k seed Gaussians, 128², first view) in place
+of the 100 k / 512² one.
+
+Always measured: ``scalar`` (the baseline) and ``today`` (the tree). Variants of the scalar kernels (only
+``span*``, ``branchless`` and ``o3`` keep every byte; each one's first render is compared with the scalar
+one: outputs and gradients, ``torch.equal``, else the largest differences):
 
 - ``spanN``: per-row conservative x-spans (float64 quadratic, cut widened by 1e-5·κ, 0.01 px + 1e-6
   relative slack) for Gaussian-tile boxes at least N px wide, forward and backward;
@@ -13,7 +20,13 @@ with today's: outputs and gradients, ``torch.equal``):
 - ``texp``: exp by a 48-entry table of e^(-i/8) and a degree-5 polynomial (max |Δrgb| ~4e-7: changes bytes);
 - ``noexp``: α = o·(1 − 0.09 d²) (wrong; an upper bound on what any exp could save, confounded by the
   earlier saturation it causes);
-- ``loop``: every pair stops right after the Mahalanobis test (the loop and test alone; no early stop).
+- ``loop``: every pair stops right after the Mahalanobis test (the loop and test alone; no early stop);
+- ``o3``: the module compiled at ``optimization_level`` 3 (Warp's CPU default is 2; ``-march=native`` is
+  already its default CPU flag).
+
+Variants of today's kernels: ``lanesexp`` (Warp's expf per lane in place of ``_exp8``: the 8-pixel runs with
+the scalar kernels' exact α, so its forward outputs must equal the scalar bytes, all six with extras; its
+gradients differ in the last digits only by the summation order).
 
 It lives in benchmarks/support/ so the benchmark smoke test does not take it for a benchmark. A variant
 asserts when the text it patches has moved.
@@ -26,6 +39,7 @@ import importlib
 import math
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -38,6 +52,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import raster as RB  # noqa: E402
 
 FILES = ("kernels.py", "autograd.py", "reference.py", "surfel_kernels.py", "buffers.py", "threads.py")
+SCALAR_COMMIT = "884998e"  # the last scalar per-pixel compositing (wave 5)
 
 SPAN_FUNCS = '''
 
@@ -177,43 +192,84 @@ def _loop(t: str) -> str:
                 p = py * width + px''')
 
 
-def variant_text(name: str, today: str) -> str:
+def _o3(t: str) -> str:
+    return _sub(t, "_native.warp()\n", "_native.warp()\nwp.set_module_options({\"optimization_level\": 3})\n")
+
+
+def _lanesexp(t: str) -> str:
+    return _sub(t, "G = _exp8(x)\n", "G = _exp8_lanes(x)\n", 2)
+
+
+TODAY_VARIANTS = {"lanesexp": _lanesexp}
+
+
+def variant_text(name: str, scalar: str, today: str) -> str:
+    if name in TODAY_VARIANTS:
+        return TODAY_VARIANTS[name](today)
     if name.startswith("span"):
-        return _span(today, int(name[4:]))
-    return {"branchless": _branchless, "texp": _texp, "noexp": _noexp, "loop": _loop}[name](today)
+        return _span(scalar, int(name[4:]))
+    return {"branchless": _branchless, "texp": _texp, "noexp": _noexp, "loop": _loop, "o3": _o3}[name](scalar)
 
 
-def load(name: str, kernels_text: str, tmp: Path):
-    """``autograd`` of a temporary copy of nodes/render whose kernels.py is ``kernels_text``."""
+def _git_text(commit: str, name: str) -> str:
+    return subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:nodes/render/{name}"], check=True,
+                          capture_output=True, text=True).stdout
+
+
+def load(name: str, kernels_text: str, tmp: Path, commit: str | None):
+    """``autograd`` of a temporary copy of nodes/render (at ``commit``, None: the tree) whose kernels.py is
+    ``kernels_text``."""
     pkg = tmp / f"rv_{name}"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
     for f in FILES:
-        text = kernels_text if f == "kernels.py" else (ROOT / "nodes/render" / f).read_text()
+        text = kernels_text if f == "kernels.py" else (
+            (ROOT / "nodes/render" / f).read_text() if commit is None else _git_text(commit, f))
         (pkg / f).write_text(text.replace("from .. import _native", "from splatbridge.nodes import _native"))
     return importlib.import_module(f"{pkg.name}.autograd")
 
 
+def _thread_cpu(m, name: str) -> float:
+    """CPU seconds of ``m``'s last compositing launches (summed over its workers)."""
+    return sum(sys.modules[m.__name__.rsplit(".", 1)[0] + ".threads"].last_thread_cpu[name])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("variants", nargs="+")
+    ap.add_argument("variants", nargs="*")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--reps", type=int, default=11)
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--res", type=int, default=512)
     ap.add_argument("--fwd-only", action="store_true", help="forward only (parameters without gradients)")
     ap.add_argument("--no-extras", action="store_true", help="extra_outputs=False (the fit's setting)")
+    ap.add_argument("--fit-scene", action="store_true", help="benchmarks/fit_step.py's scene (gearbox, 30 k, 128²)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp(prefix="raster_variants_"))
     sys.path.insert(0, str(tmp))
+    scalar = _git_text(SCALAR_COMMIT, "kernels.py")
     today = (ROOT / "nodes/render/kernels.py").read_text()
-    mods = {"today": load("today", today, tmp)}
+    mods = {"scalar": load("scalar", scalar, tmp, SCALAR_COMMIT), "today": load("today", today, tmp, None)}
     for v in a.variants:
-        mods[v] = load(v, variant_text(v, today), tmp)
+        mods[v] = load(v, variant_text(v, scalar, today), tmp, None if v in TODAY_VARIANTS else SCALAR_COMMIT)
     for m in mods.values():
         m.set_threads(a.threads)
-    s, w2c, Kt = RB.scene(a.n, a.res)
+    if a.fit_scene:  # benchmarks/fit_step.py's gearbox scene (30 k seed Gaussians), its first view
+        import fit
+        from splatbridge.nodes.fit.model import SplatModel
+
+        init, cams, _ = fit._step_scene(fit.STEP)
+        import fit_step
+
+        model = SplatModel(init, 0, fit_step.LRS, True)
+        s = {k: model.params[k].detach().clone() for k in RB.ARGS[:4]}
+        s["sh"] = model.sh.detach().clone()
+        w2c = torch.tensor(cams.w2c[0], dtype=torch.float32)
+        Kt = torch.tensor([cams.fx[0], cams.fy[0], cams.cx[0], cams.cy[0]], dtype=torch.float32)
+        a.res, a.n = cams.width, len(s["means"])
+    else:
+        s, w2c, Kt = RB.scene(a.n, a.res)
     cot = RB.cotangents(a.res)
     extras = not a.no_extras
 
@@ -222,30 +278,39 @@ def main(argv=None) -> int:
         c0 = time.process_time()
         out = m.rasterize(*params, w2c, Kt, a.res, a.res, extra_outputs=extras)
         c1 = time.process_time()
+        comp = _thread_cpu(m, "composite")
+        comp_b = float("nan")
         if grad:
             RB.backward(out, cot)
-        return c1 - c0, time.process_time() - c1, [p.grad for p in params], out
+            comp_b = _thread_cpu(m, "composite_backward")
+        return c1 - c0, time.process_time() - c1, comp, comp_b, [p.grad for p in params], out
 
-    _, _, g0, o0 = once(mods["today"])
+    *_, g0, o0 = once(mods["scalar"])
+    o0 = {x: v.detach() for x, v in o0.items()}
     for k, m in list(mods.items())[1:]:
-        _, _, g, o = once(m)
-        same = all(torch.equal(x, y) for x, y in zip(g, g0)) and all(torch.equal(o[x], o0[x]) for x in ("rgb", "alpha", "depth"))
-        d = float((o["rgb"] - o0["rgb"]).detach().abs().max())
-        print(f"{k}: same bytes as today: {same} (max |Δrgb| {d:.2e})")
-    times = {k: ([], []) for k in mods}
+        *_, g, o = once(m)
+        o = {x: v.detach() for x, v in o.items()}
+        keys = ("rgb", "alpha", "depth") + (("median_depth", "normal", "part_id") if extras else ())
+        same_fwd = all(torch.equal(o[x], o0[x]) for x in keys)
+        same = same_fwd and all(torch.equal(x, y) for x, y in zip(g, g0))
+        fwd = max(float(((o[x] - o0[x]).abs() / o0[x].abs().clamp_min(1e-3)).max()) for x in ("rgb", "alpha"))
+        grad = max(float((x - y).abs().max() / y.abs().max()) for x, y in zip(g, g0))
+        print(f"{k}: same bytes as scalar: {same} (outputs {', '.join(keys)}: {same_fwd}); max |Δrgb| {float((o['rgb'] - o0['rgb']).abs().max()):.2e}, "
+              f"max relative rgb/alpha difference (values >= 1e-3) {fwd:.2e}, max |Δgrad| / max |grad| {grad:.2e}")
+    times = {k: ([], [], [], []) for k in mods}
     for i in range(a.reps):
         for k in (list(mods) if i % 2 == 0 else list(mods)[::-1]):
-            f, b, _, _ = once(mods[k], grad=not a.fwd_only)
-            times[k][0].append(f)
-            times[k][1].append(b)
+            for lst, v in zip(times[k], once(mods[k], grad=not a.fwd_only)[:4]):
+                lst.append(v)
     print(f"{a.n} Gaussians / {a.res}², {a.threads} thread(s), extras {extras}, {a.reps} interleaved reps, "
-          f"load {os.getloadavg()[0]:.1f}")
-    t_f, t_b = (statistics.median(x) for x in times["today"])
-    for k, (f, b) in times.items():
-        line = f"{k:11s} fwd CPU median {statistics.median(f) * 1e3:6.1f} ms (min {min(f) * 1e3:6.1f}), today/this {t_f / statistics.median(f):.3f}"
-        if not a.fwd_only:
-            line += f" | bwd CPU median {statistics.median(b) * 1e3:6.1f} ms (min {min(b) * 1e3:6.1f}), today/this {t_b / statistics.median(b):.3f}"
-        print(line)
+          f"load {os.getloadavg()[0]:.1f}; CPU ms, median (scalar / this)")
+    med = {k: [statistics.median(x) * 1e3 for x in v] for k, v in times.items()}
+    cols = ("fwd", "bwd", "composite", "composite_backward")
+    print("| kernels | " + " | ".join(cols[:1] + cols[2:3] if a.fwd_only else cols) + " |")
+    print("|---" * (3 if a.fwd_only else 5) + "|")
+    for k, v in med.items():
+        cells = [f"{v[j]:.1f} ({med['scalar'][j] / v[j]:.2f}×)" for j in ((0, 2) if a.fwd_only else range(4))]
+        print(f"| {k} | " + " | ".join(cells) + " |")
     return 0
 
 
