@@ -11,6 +11,7 @@ shapes, 300 iterations per fit, synthetic clouds only at full size: it needs min
 
     python benchmarks/reverse.py          # full size (62.5 k points per cloud; --n to change)
     python benchmarks/reverse.py --tiny   # seconds; CI smoke test
+    python benchmarks/reverse.py --gearbox [--bridge-cache DIR]   # reverse.prisms: gearbox (+ bridge mesh) and held-out prisms
 Needs: cgal, pyransac3d (the `bench` extra). Missing peers are reported and skipped.
 """
 
