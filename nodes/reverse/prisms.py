@@ -431,10 +431,7 @@ def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span
                 merged[-1]["idx"] = (merged[-1]["idx"][0], r["idx"][1])
             else:
                 merged.append(r)
-        if len(merged) > 1 and merged[0]["kind"] == "free" and merged[-1]["kind"] == "free":
-            # wrap round: the last free run continues into the first; roll the loop so they are one
-            pass
-        runs[:] = merged
+        runs[:] = merged  # a free run ending the loop and one starting it stay two B-splines (they meet at a point)
 
 
 # ------------------------------------------------------------------------------------ junctions and edges
