@@ -415,3 +415,20 @@ def test_run_exp_is_within_1e6_relative_of_exp_on_its_domain():
     low = wp.array(np.full((1, 8), -20.0, np.float32), dtype=K.vec8, device="cpu")
     wp.launch(run_exp, 1, [low], [out], device="cpu")
     assert np.allclose(out.numpy()[0], np.exp(-5.6), rtol=1e-6)
+
+
+def test_partial_tiles_match_the_dense_reference():
+    # 45×27: tiles cut at both image edges, and 8-pixel runs that reach past the last column (masked lanes)
+    w, h = 45, 27
+    s = R.random_scene(500, sh_degree=1, seed=3, scale_range=(-4.0, -2.0))
+    K = R.intrinsics_from_fov(w, h, 60.0)
+    w2c = R.look_at_w2c((0.4, -0.3, -0.6), (0.0, 0.0, 4.0), up=(0, -1, 0))
+    bg = torch.tensor([0.2, 0.5, 0.1])
+    args = (*(s[k] for k in ARGS), w2c, K, w, h)
+    ref = R.rasterize_dense(*args, background=bg, part_id=s["part_id"])
+    out = rasterize(*args, background=bg, part_id=s["part_id"])
+    assert float(ref["alpha"].mean()) > 0.2
+    for k in ("rgb", "alpha", "normal"):
+        assert float((out[k] - ref[k]).abs().max()) <= EXACT_TOL, k
+    assert float((out["median_depth"] - ref["median_depth"]).abs().max()) < 1e-4
+    assert (out["part_id"] == ref["part_id"]).float().mean() > 0.995
