@@ -1,11 +1,8 @@
 """A second CAD kernel reads reverse.brep's STEP: gmsh (its own OpenCASCADE build) sees our faces and bbox."""
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from sbtest import gmsh_read
 
 from splatbridge.nodes.cad import build_template, tessellate
 from splatbridge.nodes.reverse.brep import brep
@@ -13,19 +10,6 @@ from splatbridge.nodes.reverse.prefilter import mesh_samples
 from splatbridge.nodes.reverse.primitives import primitives
 
 pytest.importorskip("gmsh", reason="gmsh is in the test lock (requirements/lock.txt); install it with the lock")
-
-# gmsh runs in a child process: its bundled OpenCASCADE must not share a process with OCP's
-_GMSH = r"""
-import json, sys, gmsh
-gmsh.initialize(["-noenv"])
-gmsh.option.setNumber("General.Terminal", 0)
-gmsh.model.occ.importShapes(sys.argv[1])
-gmsh.model.occ.synchronize()
-print(json.dumps({"surfaces": len(gmsh.model.getEntities(2)), "volumes": len(gmsh.model.getEntities(3)),
-                  "bbox": gmsh.model.getBoundingBox(-1, -1)}))
-gmsh.finalize()
-"""
-
 
 def _ocp_bbox(shape):
     from OCP.Bnd import Bnd_Box
@@ -43,9 +27,7 @@ def test_gmsh_opens_brep_step(tmp_path):
     b = brep(primitives(samples, seed=0), samples)
     files = b.save(tmp_path)
     step = tmp_path / next(f for f in files if f.endswith(".step"))
-    out = subprocess.run([sys.executable, "-c", _GMSH, str(step)], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
-    g = json.loads(out.stdout.strip().splitlines()[-1])
+    g = gmsh_read(step)
     assert g["surfaces"] == b.info["n_faces"], (g, b.info)
     assert g["volumes"] == (1 if b.info["is_solid"] else 0), (g, b.info)
     ours = _ocp_bbox(b.shape)

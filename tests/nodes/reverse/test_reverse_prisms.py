@@ -95,33 +95,16 @@ def test_bad_input():
         prisms(Mesh(V, np.array([[0, 1, 2], [1, 2, 3]])))
 
 
-# gmsh runs in a child process: its bundled OpenCASCADE must not share a process with OCP's
-_GMSH = r"""
-import json, sys, gmsh
-gmsh.initialize(["-noenv"])
-gmsh.option.setNumber("General.Terminal", 0)
-gmsh.model.occ.importShapes(sys.argv[1])
-gmsh.model.occ.synchronize()
-print(json.dumps({"surfaces": len(gmsh.model.getEntities(2)), "volumes": len(gmsh.model.getEntities(3)),
-                  "bbox": gmsh.model.getBoundingBox(-1, -1)}))
-gmsh.finalize()
-"""
-
-
 def test_gmsh_reads_the_prisms_step(tmp_path):
     """A second kernel reads the compound of solids: one volume per part, our face count, the CAD's bbox."""
-    import json
-    import subprocess
-    import sys
+    from sbtest import gmsh_read
 
     pytest.importorskip("gmsh", reason="gmsh is in the test lock (requirements/lock.txt)")
     gear = gears.external_gear(12, 2.0, 5.0, bore=3.0)
     block = bd.Pos(40, 0, 0) * bd.Box(10, 8, 4)
     b = prisms(_mesh([gear, block], ["gear", "block"]), pixel=PIXEL)
     step = tmp_path / next(f for f in b.save(tmp_path) if f.endswith(".step"))
-    out = subprocess.run([sys.executable, "-c", _GMSH, str(step)], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
-    g = json.loads(out.stdout.strip().splitlines()[-1])
+    g = gmsh_read(step)
     assert g["volumes"] == 2 and g["surfaces"] == b.info["n_faces"], (g, b.info["n_faces"])
     r_tip = gears.pitch_radius(12, 2.0) + 2.0
     np.testing.assert_allclose(g["bbox"], [-r_tip, -r_tip, -2, 45, r_tip, 5], atol=0.05)  # the box is centred
