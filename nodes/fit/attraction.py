@@ -92,7 +92,8 @@ class MeshDistance:
         miss = f < 0  # a bound can only miss through float error: ask those again without it
         if miss.any() and np.any(radius[miss] < self.max_dist):
             q[miss], f[miss] = self._query(pts[miss], np.full(int(miss.sum()), self.max_dist, np.float32))
-        self._last = (pts, np.linalg.norm(pts - q, axis=1).astype(np.float32))
+        # a copy: the caller's array may be the live parameter (a torch view), updated in place by the optimiser
+        self._last = (pts.copy(), np.linalg.norm(pts - q, axis=1).astype(np.float32))
         return q, f
 
     def _query(self, pts: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

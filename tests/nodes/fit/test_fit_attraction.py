@@ -94,3 +94,23 @@ def test_bounded_search_of_moving_points_equals_the_unbounded_query(monkeypatch)
             np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
         md.closest(X[:10])  # another point count (densification): an unbounded query, still right
         np.testing.assert_array_equal(md.closest(X[:10])[0], md._query(X[:10], np.full(10, md.max_dist, np.float32))[0])
+
+
+def test_points_updated_in_place_keep_their_bound(monkeypatch):
+    """A fit passes the live parameter (a numpy view of the torch means) that Adam then moves in place: the
+    last points must be a copy, or every point would seem not to have moved, its bound would be too small and
+    the query would miss and run again unbounded (right answer, twice the work)."""
+    mesh = sphere_box_mesh()
+    md = MeshDistance(mesh)
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1.1, 1.1, (500, 3)).astype(np.float32)
+    md.closest(X)
+    calls = []
+    query = md._query
+    monkeypatch.setattr(md, "_query", lambda p, r: (calls.append(len(p)), query(p, r))[1])
+    for _ in range(3):
+        X += rng.normal(0, 0.05, X.shape).astype(np.float32)  # in place, as the optimiser does
+        q, _ = md.closest(X)
+        _, d_ref, _ = trimesh.proximity.closest_point(mesh.to_trimesh(), X)
+        np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
+    assert calls == [500, 500, 500]  # one bounded query per call, no unbounded re-query of misses
