@@ -379,21 +379,13 @@ def score_brep_against_cad(b, mesh, tau: float, n: int = 200000, seed: int = 7) 
     accuracy (share whose nearest B-rep face, within tau, has the CAD face's type), overall and per CAD part."""
     from scipy.spatial import cKDTree
 
+    from splatbridge.nodes.evaluate.primitive_metrics import _tri_samples
     from splatbridge.nodes.report.colouring import brep_mesh
 
-    def sample(T, k, rs):  # k area-uniform points and the triangle each lies on
-        a = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
-        rng = np.random.default_rng(rs)
-        f = rng.choice(len(T), k, p=a / a.sum())
-        u, v = rng.random(k), rng.random(k)
-        flip = u + v > 1
-        u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-        return T[f, 0] + u[:, None] * (T[f, 1] - T[f, 0]) + v[:, None] * (T[f, 2] - T[f, 0]), f
-
     bm = brep_mesh(b.shape, relative_tolerance=2e-4)
-    P, f = sample(bm.vertices[bm.faces], n, seed)
+    P, f = _tri_samples(bm.vertices[bm.faces], n, seed)
     ptype = np.array([bm.cad_faces[i]["type"] for i in bm.face_cad_id[f]])
-    Q, fc = sample(mesh.vertices[mesh.faces], n // 4, seed + 1)
+    Q, fc = _tri_samples(mesh.vertices[mesh.faces], n // 4, seed + 1)
     ctype = np.array([_cad_face_type(mesh.cad_faces[i]) if i >= 0 else "none" for i in mesh.face_cad_id[fc]])
     d, j = cKDTree(P).query(Q)
     cov = d < tau

@@ -180,14 +180,19 @@ def _shape_points(shape, n: int, seed: int = 0):
     return _tri_points(T, n, seed), float(props.Mass())
 
 
-def _tri_points(T: np.ndarray, n: int, seed: int) -> np.ndarray:
+def _tri_samples(T: np.ndarray, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """n area-uniform points on the triangles T (m, 3, 3) and the index of the triangle each lies on."""
     a = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
     rng = np.random.default_rng(seed)
     f = rng.choice(len(T), n, p=a / a.sum())
     u, v = rng.random(n), rng.random(n)
     m = u + v > 1
     u[m], v[m] = 1 - u[m], 1 - v[m]
-    return T[f, 0] + u[:, None] * (T[f, 1] - T[f, 0]) + v[:, None] * (T[f, 2] - T[f, 0])
+    return T[f, 0] + u[:, None] * (T[f, 1] - T[f, 0]) + v[:, None] * (T[f, 2] - T[f, 0]), f
+
+
+def _tri_points(T: np.ndarray, n: int, seed: int) -> np.ndarray:
+    return _tri_samples(T, n, seed)[0]
 
 
 @node("evaluate.brep", version="1")
