@@ -749,6 +749,26 @@ def _col_mask(xb: int, c0: int, c1: int) -> vec8:
 
 
 @wp.func
+def _box_runs(x0: int, c0: int, c1: int, mux: float, q0: float, q1: float):
+    """The 8-pixel runs of a tile row that the box columns [c0, c1) meet (runs h0 .. h1-1 of the tile starting
+    at x0, at most two) and, for the first two runs from h0: column masks, dx = pixel centre − mean2d, and the
+    row-invariant parts q0·dx² and 2·q1·dx of dᵀQd (the same float32 operations, in the same order, as
+    ``_pair_maha``). Shared by ``composite`` and ``composite_backward``, so both see the same pairs."""
+    h0 = (c0 - x0) // LANES
+    h1 = (c1 - 1 - x0) // LANES + 1
+    xa = x0 + h0 * LANES
+    cm0 = _col_mask(xa, c0, c1)
+    cm1 = _col_mask(xa + LANES, c0, c1)
+    dx0 = (LANEF + vec8(float(xa) + 0.5)) - vec8(mux)
+    dx1 = (LANEF + vec8(float(xa + LANES) + 0.5)) - vec8(mux)
+    qa0 = wp.cw_mul(q0 * dx0, dx0)
+    qa1 = wp.cw_mul(q0 * dx1, dx1)
+    qb0 = (2.0 * q1) * dx0
+    qb1 = (2.0 * q1) * dx1
+    return h0, h1, cm0, cm1, dx0, dx1, qa0, qa1, qb0, qb1
+
+
+@wp.func
 def _occl_mask(m: vec8, z: float, mesh_depth: wp.array(dtype=float), row: int, xb: int, x1: int) -> vec8:
     """``m`` with 0 on the lanes (columns < x1) where camera z lies behind the mesh surface."""
     r = m
@@ -836,19 +856,7 @@ def composite(
         pgf = float(0.0)
         if extras != 0:
             pgf = float(part[g])
-        h0 = (cols[0] - x0) // LANES
-        h1 = (cols[1] - 1 - x0) // LANES + 1
-        # per run of the box: column mask, dx, and the row-invariant parts q0·dx² and 2·q1·dx of dᵀQd
-        # (the same float32 operations, in the same order, as ``_pair_maha``)
-        xa = x0 + h0 * LANES
-        cm0 = _col_mask(xa, cols[0], cols[1])
-        cm1 = _col_mask(xa + LANES, cols[0], cols[1])
-        dx0 = (LANEF + vec8(float(xa) + 0.5)) - vec8(mux)
-        dx1 = (LANEF + vec8(float(xa + LANES) + 0.5)) - vec8(mux)
-        qa0 = wp.cw_mul(q0 * dx0, dx0)
-        qa1 = wp.cw_mul(q0 * dx1, dx1)
-        qb0 = (2.0 * q1) * dx0
-        qb1 = (2.0 * q1) * dx1
+        h0, h1, cm0, cm1, dx0, dx1, qa0, qa1, qb0, qb1 = _box_runs(x0, cols[0], cols[1], mux, q0, q1)
         for py in range(rows[0], rows[1]):
             dy = float(py) + 0.5 - muy
             r2 = (py - y0) * 2
@@ -1009,17 +1017,7 @@ def composite_backward(
         cb = rv[11]
         z = rv[12]
         kr1 = vec8(float(k - start) + 1.0)
-        h0 = (cols[0] - x0) // LANES
-        h1 = (cols[1] - 1 - x0) // LANES + 1
-        xa = x0 + h0 * LANES
-        cm0 = _col_mask(xa, cols[0], cols[1])
-        cm1 = _col_mask(xa + LANES, cols[0], cols[1])
-        dx0 = (LANEF + vec8(float(xa) + 0.5)) - vec8(mux)
-        dx1 = (LANEF + vec8(float(xa + LANES) + 0.5)) - vec8(mux)
-        qa0 = wp.cw_mul(q0 * dx0, dx0)
-        qa1 = wp.cw_mul(q0 * dx1, dx1)
-        qb0 = (2.0 * q1) * dx0
-        qb1 = (2.0 * q1) * dx1
+        h0, h1, cm0, cm1, dx0, dx1, qa0, qa1, qb0, qb1 = _box_runs(x0, cols[0], cols[1], mux, q0, q1)
         # per-lane sums of v_m·dx, v_m·dy, v_m·dx², v_m·dx·dy, v_m·dy² (v_m = ∂L/∂(dᵀQd)), of ∂L/∂o and of the
         # colour / depth weights
         sums = acc8()  # row 2·i + h - h0: sum i over run h of the box
