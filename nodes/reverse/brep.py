@@ -151,7 +151,8 @@ def _surface_type(face) -> str:
     from OCP.GeomAbs import GeomAbs_SurfaceType as T
 
     names = {T.GeomAbs_Plane: "plane", T.GeomAbs_Cylinder: "cylinder", T.GeomAbs_Cone: "cone",
-             T.GeomAbs_Sphere: "sphere", T.GeomAbs_Torus: "torus", T.GeomAbs_BSplineSurface: "bspline"}
+             T.GeomAbs_Sphere: "sphere", T.GeomAbs_Torus: "torus", T.GeomAbs_BSplineSurface: "bspline",
+             T.GeomAbs_SurfaceOfExtrusion: "extrusion"}  # extrusion: reverse.prisms before its B-spline conversion
     return names.get(BRepAdaptor_Surface(face, True).GetType(), "other")
 
 

@@ -581,34 +581,22 @@ class _To3D:
         return self.o + q[0] * self.x + q[1] * self.y
 
 
-def _surface_type(face) -> str:
-    from OCP.BRepAdaptor import BRepAdaptor_Surface
-    from OCP.GeomAbs import GeomAbs_SurfaceType as T
-
-    names = {T.GeomAbs_Plane: "plane", T.GeomAbs_Cylinder: "cylinder", T.GeomAbs_Cone: "cone",
-             T.GeomAbs_Sphere: "sphere", T.GeomAbs_Torus: "torus", T.GeomAbs_BSplineSurface: "bspline",
-             T.GeomAbs_SurfaceOfExtrusion: "extrusion"}
-    return names.get(BRepAdaptor_Surface(face, True).GetType(), "other")
-
-
 def shape_report(shape) -> dict:
     """faces by OCP surface type, BRepCheck validity, free edges, volume, area."""
     from OCP.BRepCheck import BRepCheck_Analyzer
     from OCP.BRepGProp import BRepGProp
     from OCP.GProp import GProp_GProps
     from OCP.ShapeAnalysis import ShapeAnalysis_FreeBounds
-    from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE
+    from OCP.TopAbs import TopAbs_EDGE
     from OCP.TopExp import TopExp_Explorer
-    from OCP.TopoDS import TopoDS
+
+    from .brep import _area, _faces_of, _surface_type
 
     types: dict[str, int] = {}
-    exp = TopExp_Explorer(shape, TopAbs_FACE)
-    nf = 0
-    while exp.More():
-        t = _surface_type(TopoDS.Face(exp.Current()))
+    faces = _faces_of(shape)
+    for f in faces:
+        t = _surface_type(f)
         types[t] = types.get(t, 0) + 1
-        nf += 1
-        exp.Next()
     fb = ShapeAnalysis_FreeBounds(shape, 1e-7, False, False)
     free = 0
     for comp in (fb.GetClosedWires(), fb.GetOpenWires()):
@@ -616,11 +604,11 @@ def shape_report(shape) -> dict:
         while e.More():
             free += 1
             e.Next()
-    vp, sp = GProp_GProps(), GProp_GProps()
+    vp = GProp_GProps()
     BRepGProp.VolumeProperties_s(shape, vp)
-    BRepGProp.SurfaceProperties_s(shape, sp)
-    return {"n_faces": nf, "surface_types": dict(sorted(types.items())), "is_valid": bool(BRepCheck_Analyzer(shape).IsValid()),
-            "free_edges": free, "volume": float(vp.Mass()), "area": float(sp.Mass())}
+    return {"n_faces": len(faces), "surface_types": dict(sorted(types.items())),
+            "is_valid": bool(BRepCheck_Analyzer(shape).IsValid()), "free_edges": free, "volume": float(vp.Mass()),
+            "area": _area(shape)}
 
 
 def extrude_profile(outer: tuple, holes: list[tuple], tol: float, to3d, height: float, free_spacing: float):
