@@ -35,6 +35,9 @@ from scipy.spatial import cKDTree
 from splatbridge import InputError, NodeError, node, progress
 from splatbridge.artifacts import BRep, Mesh, Primitives, SurfaceSamples
 
+from .brep import _area, _faces_of, _frame, _surface_type
+from .brep import brep as reverse_brep
+
 MAX_PIXELS = 4000  # raster side cap (pixels) per part
 # profile loops smaller than these shares of the part's largest outer loop (islands) or of their outer loop
 # (holes) are dropped: on the bridge's TSDF mesh, mislabelled triangles where gears touch leave islands up to
@@ -44,14 +47,6 @@ MIN_HOLE = 0.005
 
 
 # ------------------------------------------------------------------------------------ part geometry
-
-
-def _frame(d: np.ndarray):
-    d = d / np.linalg.norm(d)
-    t = np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0])
-    x = t - (t @ d) * d
-    x /= np.linalg.norm(x)
-    return x, np.cross(d, x), d
 
 
 def part_groups(mesh: Mesh) -> list[tuple[int, str, np.ndarray]]:
@@ -590,8 +585,6 @@ def shape_report(shape) -> dict:
     from OCP.TopAbs import TopAbs_EDGE
     from OCP.TopExp import TopExp_Explorer
 
-    from .brep import _area, _faces_of, _surface_type
-
     types: dict[str, int] = {}
     faces = _faces_of(shape)
     for f in faces:
@@ -858,8 +851,6 @@ def prisms(
 def _fallback_brep(primitives: Primitives, samples: SurfaceSamples, labels: set, by_part: bool) -> dict:
     """reverse.brep (General Fuse path) on the primitives of the parts that are not prisms (most of whose inliers
     carry one of ``labels`` as part id; all primitives when the mesh has no part ids); {shape, info keys} or why not."""
-    from .brep import brep as reverse_brep
-
     P = len(samples.points)
     items = []
     for it in primitives.items:
