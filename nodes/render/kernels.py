@@ -21,8 +21,8 @@ straight-line vec8 arithmetic that clang compiles to SIMD, the tile's per-pixel 
 a polynomial exp (``_exp8``, max relative error 8.3e-7) in place of expf, 1.7× faster than the scalar
 per-pixel loop of before (commit 884998e, ``benchmarks/support/raster_variants.py``).
 
-The scalar per-pair weight ``_pair_maha``/``_pair_alpha`` and the footprint ``_row_span`` serve the surfel
-kernels; the 3DGS runs evaluate the same dᵀQd in the same float32 order, with ``_exp8`` for the exp.
+The scalar per-pair α ``_pair_alpha`` and the footprint ``_row_span`` serve the surfel kernels; the 3DGS
+runs evaluate dᵀQd = q0·dx² + 2·q1·dx·dy + q2·dy² (that float32 order) 8 lanes at a time, with ``_exp8`` for the exp.
 
 Issue-6 options (all off by default, when the kernels compute exactly what they did before): ``project``'s
 ``oscale`` (per-Gaussian factor on the opacity: the part weight ω_p(i)); ``composite``'s ``occl`` (skip a
@@ -504,14 +504,8 @@ def depth_keys(depth: wp.array(dtype=float), radii: wp.array(dtype=int), keys: w
 #
 # One launch thread per 16×16 tile. It walks the tile's depth-sorted list once; for each Gaussian it visits
 # only the pixels of its footprint and updates their state in place. Per pixel this is the same
-# front-to-back order as a per-pixel loop. Scalar per-pair weight (surfel kernels): ``_pair_maha`` +
-# ``_pair_alpha``; footprint per row: ``_row_span``.
-
-
-@wp.func
-def _pair_maha(dx: float, dy: float, q: wp.vec3) -> float:
-    """dᵀ Q d of d = pixel centre − mean2d."""
-    return q[0] * dx * dx + 2.0 * q[1] * dx * dy + q[2] * dy * dy
+# front-to-back order as a per-pixel loop. Scalar per-pair α (surfel kernels): ``_pair_alpha``; footprint
+# per row: ``_row_span``.
 
 
 @wp.func
@@ -551,18 +545,6 @@ def _axis_range_e(m: float, e: float, lo: int, hi: int) -> wp.vec2i:
 def _rows_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, y0: int, y1: int) -> wp.vec2i:
     """``_rows_of`` with det(Q) given (computed once per Gaussian)."""
     return _axis_range(mu[1], q[0], det, thr, y0, y1)
-
-
-@wp.func
-def _cols_of_det(mu: wp.vec2, q: wp.vec3, det: float, thr: float, x0: int, x1: int) -> wp.vec2i:
-    """Pixel columns [c0, c1) of the tile columns [x0, x1) whose centres may lie in dᵀ Q d <= thr."""
-    return _axis_range(mu[0], q[2], det, thr, x0, x1)
-
-
-@wp.func
-def _bits(a: int, b: int) -> int:
-    """Bits a..b-1 set (0 <= a <= b <= TILE)."""
-    return ((1 << b) - 1) - ((1 << a) - 1)
 
 
 @wp.func
@@ -752,8 +734,8 @@ def _col_mask(xb: int, c0: int, c1: int) -> vec8:
 def _box_runs(x0: int, c0: int, c1: int, mux: float, q0: float, q1: float):
     """The 8-pixel runs of a tile row that the box columns [c0, c1) meet (runs h0 .. h1-1 of the tile starting
     at x0, at most two) and, for the first two runs from h0: column masks, dx = pixel centre − mean2d, and the
-    row-invariant parts q0·dx² and 2·q1·dx of dᵀQd (the same float32 operations, in the same order, as
-    ``_pair_maha``). Shared by ``composite`` and ``composite_backward``, so both see the same pairs."""
+    row-invariant parts q0·dx² and 2·q1·dx of dᵀQd = q0·dx² + 2·q1·dx·dy + q2·dy² (in that float32 order).
+    Shared by ``composite`` and ``composite_backward``, so both see the same pairs."""
     h0 = (c0 - x0) // LANES
     h1 = (c1 - 1 - x0) // LANES + 1
     xa = x0 + h0 * LANES
