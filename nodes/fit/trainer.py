@@ -32,7 +32,7 @@ from pydantic import Field
 from splatbridge import InputError, NodeError, atomic, progress
 from splatbridge.artifacts import Cameras, Gaussians, Mesh, RenderSet, write_gaussians_ply
 
-from . import losses
+from . import attraction, losses
 from .attraction import MeshDistance
 from .density import DensityConfig, densify, prune
 from .model import SplatModel
@@ -353,6 +353,8 @@ def _train_step(run: _Run, step: int, view: int, densifying: bool) -> None:
     bg = run.views.step_background()
     image = run.views.target(view, bg)
     t0 = time.perf_counter()
+    if run.attract is not None and attraction.PREFETCH:  # the closest-point query runs beside the render
+        run.attract.prefetch(run.model.params["means"])
     out = run.render(view, bg, accum=run.model.grad_accum if densifying else None)
     loss, pred = _loss(out, image, view, step, run)
     t1 = time.perf_counter()

@@ -107,10 +107,42 @@ def test_points_updated_in_place_keep_their_bound(monkeypatch):
     md.closest(X)
     calls = []
     query = md._query
-    monkeypatch.setattr(md, "_query", lambda p, r: (calls.append(len(p)), query(p, r))[1])
+    monkeypatch.setattr(md, "_query", lambda p, r, *a: (calls.append(len(p)), query(p, r, *a))[1])
     for _ in range(3):
         X += rng.normal(0, 0.05, X.shape).astype(np.float32)  # in place, as the optimiser does
         q, _ = md.closest(X)
         _, d_ref, _ = trimesh.proximity.closest_point(mesh.to_trimesh(), X)
         np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
     assert calls == [500, 500, 500]  # one bounded query per call, no unbounded re-query of misses
+
+
+def test_prefetched_query_is_the_loss_query_run_beside_the_step(monkeypatch):
+    """issue 19: the trainer starts each step's query with ``prefetch`` (one launch on the background thread)
+    and ``loss`` takes its answer: the same value and gradient bytes as a plain ``loss``, one query per step,
+    not on the caller's thread. Means changed in place after the prefetch are queried again."""
+    import threading
+
+    mesh = sphere_box_mesh()
+    md, ref = MeshDistance(mesh), MeshDistance(mesh)
+    rng = np.random.default_rng(6)
+    X = torch.tensor(rng.uniform(-1.1, 1.1, (3000, 3)), dtype=torch.float32, requires_grad=True)
+    calls = []
+    query = md._query
+    monkeypatch.setattr(md, "_query", lambda p, r, *a: (calls.append((threading.current_thread().name, *a)),
+                                                        query(p, r, *a))[1])
+    for step in range(4):
+        md.prefetch(X)
+        if step == 2:  # the optimiser moved the means after the prefetch: its answer is stale
+            with torch.no_grad():
+                X += torch.from_numpy(rng.normal(0, 0.05, (3000, 3)).astype(np.float32))
+        v = md.loss(X)
+        (g,) = torch.autograd.grad(v, X)
+        v_ref = ref.loss(X)
+        (g_ref,) = torch.autograd.grad(v_ref, X)
+        assert torch.equal(v, v_ref) and torch.equal(g, g_ref), step
+        with torch.no_grad():
+            X += torch.from_numpy(rng.normal(0, 1e-3, (3000, 3)).astype(np.float32))
+    main = threading.current_thread().name
+    background = [c for c in calls if c[0] != main]
+    assert len(background) == 4 and all(c[0].startswith("splat-attract") and c[1] is False for c in background)
+    assert [c for c in calls if c[0] == main] == [(main, True)]  # the stale step only
