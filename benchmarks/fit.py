@@ -6,6 +6,8 @@ forward / backward / optimiser, held-out PSNR/SSIM, peak memory, and the rasteri
     python benchmarks/fit.py --step     # one fit step (fwd + bwd + Adam), 30k Gaussians at 128²: today's
                                         # rasteriser vs the pre-issue-19 one (benchmarks/support/legacy_raster.py),
                                         # interleaved in one process; updates its section of fit.md
+    python benchmarks/fit.py --demo     # the demo's fit (graphs/bridge.yaml's fitted, 1000 steps): the wave-6 step
+                                        # vs today's, alternated in one process; updates its section of fit.md
     python benchmarks/fit.py --surfel-table  # 3DGS vs 2DGS (fit.gaussians mode: surfel) on 3 CAD parts: held-out
                                              # PSNR and Chamfer of the TSDF mesh; updates its section of fit.md
 
@@ -168,6 +170,94 @@ def step_main(tiny: bool, out_path: Path, threads: int) -> int:
     return 0
 
 
+DEMO_MARK = "<!-- fit.py --demo -->"
+DEMO_PATHS = ("before", "today")
+
+
+def _demo_inputs(iterations: int | None):
+    """graphs/bridge.yaml's ``fitted`` node: its upstream ops called with the graph's params, and its FitConfig
+    (``${params.x}`` resolved from the graph's params). Returns (gaussians, cameras, target, mesh, cfg, params)."""
+    import re
+
+    import yaml
+
+    g = yaml.safe_load((ROOT / "graphs" / "bridge.yaml").read_text())
+    gp = dict(g["params"])
+    if iterations:
+        gp["iterations"] = iterations
+    res = lambda v: gp[re.fullmatch(r"\$\{params\.(\w+)\}", v)[1]] if isinstance(v, str) and v.startswith("${") else v  # noqa: E731
+    nodes = {k: {p: res(v) for p, v in n.get("params", {}).items()} for k, n in g["nodes"].items()}
+    mesh = tessellate_node(template(**nodes["cad"]), **nodes["mesh"])
+    init = from_samples(poisson_disk(mesh, **nodes["samples"]), **nodes["init"])
+    cams = orbit(mesh, **nodes["cameras"])
+    gt = render_mesh(mesh, cams, **nodes["gt"])
+    return init, cams, gt, mesh, FitConfig(**nodes["fitted"]), nodes["fitted"]
+
+
+def _demo_path(path: str):
+    """Switch this wave's two step changes off ("before": the wave-6 step, the same bytes) or on ("today")."""
+    from splatbridge.nodes.fit import attraction, losses
+
+    if not hasattr(losses, "_BAND_MIN_DEFAULT"):
+        losses._BAND_MIN_DEFAULT = losses.ROW_BAND_MIN_PIXELS
+    losses.ROW_BAND_MIN_PIXELS = losses._BAND_MIN_DEFAULT if path == "today" else 2**62
+    attraction.PREFETCH = path == "today"
+
+
+def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int) -> int:
+    """The demo's fit (graphs/bridge.yaml ``fitted``: 1000 steps, 24 views at 128², mesh attraction 1.0), the
+    wave-6 step ("before") and today's, alternated (AB, then BA ...) in one process; wall and CPU seconds of
+    each fit, held-out PSNR, and whether both gave the same bytes."""
+    from splatbridge.nodes.render import autograd as A
+
+    torch.set_num_threads(1)  # the runner's default (SPLATBRIDGE_TORCH_THREADS=1)
+    A.set_threads(threads)
+    load0 = os.getloadavg()[0]
+    init, cams, gt, mesh, cfg, params = _demo_inputs(iterations)
+    fit_gaussians(init, cams, gt, mesh, cfg.model_copy(update={"iterations": 3}))  # warm-up: kernel loads
+    runs = {k: [] for k in DEMO_PATHS}
+    outs = {}
+    for r in range(rounds):
+        for k in (DEMO_PATHS if r % 2 == 0 else DEMO_PATHS[::-1]):
+            _demo_path(k)
+            c, t = time.process_time(), time.perf_counter()
+            res = fit_gaussians(init, cams, gt, mesh, cfg)
+            runs[k].append((time.perf_counter() - t, time.process_time() - c, res.history["test"][-1]["psnr"]))
+            print(f"  {k}: {runs[k][-1][0]:.1f} s wall, {runs[k][-1][1]:.1f} s CPU, held-out PSNR "
+                  f"{runs[k][-1][2]:.2f} dB", flush=True)
+            g = res.gaussians
+            outs.setdefault(k, np.concatenate([g.means.ravel(), g.log_scales.ravel(), g.quats.ravel(),
+                                               g.logit_opacities.ravel(), g.sh.ravel()]).tobytes())
+    _demo_path("today")
+    load1 = os.getloadavg()[0]
+    same = outs["before"] == outs["today"]
+    it = cfg.iterations
+    lines = [f"### The demo's fit, the wave-6 step vs today's (benchmarks/fit.py --demo)", "",
+             f"graphs/bridge.yaml's `fitted` node: its inputs built by its upstream ops with the graph's params, then "
+             f"`fit_gaussians` with its params ({', '.join(f'{k}: {v}' for k, v in params.items())}): "
+             f"{len(init)} initial Gaussians, {len(cams)} views at {cams.width}², {it} steps; {threads} compositing "
+             f"threads, torch 1 thread. **before** = today's code with the photometric loss in one band and the "
+             f"attraction query inside the loss (the wave-6 step); **today** = the loss in row bands on the "
+             f"rasteriser's threads and the query prefetched beside the render. {rounds} rounds, alternated (AB BA "
+             f"...) in one process. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores (shared "
+             "machine: wall times are inflated; compare the paths, and the CPU).", "",
+             "| path | fit wall (s), median | fit wall, least disturbed (s) | CPU (s), median | held-out PSNR (dB) |",
+             "|---|---|---|---|---|"]
+    med = {k: np.median(np.asarray(v), 0) for k, v in runs.items()}
+    low = {k: np.min(np.asarray(v), 0) for k, v in runs.items()}
+    for k in DEMO_PATHS:
+        lines.append(f"| {k} | {med[k][0]:.1f} | {low[k][0]:.1f} | {med[k][1]:.1f} | {med[k][2]:.2f} |")
+    lines += [f"| **ratio before / today** | **{med['before'][0] / med['today'][0]:.2f}×** | "
+              f"{low['before'][0] / low['today'][0]:.2f}× | {med['before'][1] / med['today'][1]:.2f}× | |", "",
+              f"Same bytes (means, scales, rotations, opacities, SH of the fitted Gaussians): **{'yes' if same else 'NO'}**. "
+              f"Target: the demo's {it} fit steps <= 30 s: {'met' if med['today'][0] <= 30 else 'not met'} in this "
+              f"run ({med['today'][0]:.1f} s wall, {med['today'][1]:.1f} s CPU).", ""]
+    text = "\n".join(lines)
+    print(text)
+    write_section(out_path, DEMO_MARK, text)
+    return 0
+
+
 TABLE = dict(parts=("flanged_shaft", "capped_pin", "block_with_hole"), n=8000, views=16, size=96, iterations=300,
              test_every=4, resolution=160)
 TABLE_TINY = dict(parts=("flanged_shaft", "capped_pin", "block_with_hole"), n=1500, views=6, size=40,
@@ -239,7 +329,10 @@ def main(argv=None) -> int:
     ap.add_argument("--surfel-table", action="store_true", help="only 3DGS vs 2DGS on 3 parts (updates its section)")
     ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
     ap.add_argument("--step", action="store_true", help="only the one-step old-vs-new comparison (updates its section)")
-    ap.add_argument("--threads", type=int, default=2, help="compositing threads for --step")
+    ap.add_argument("--demo", action="store_true", help="only the demo's fit (graphs/bridge.yaml fitted), the "
+                    "wave-6 step vs today's (updates its section)")
+    ap.add_argument("--rounds", type=int, default=2, help="--demo: fits per path, alternated")
+    ap.add_argument("--threads", type=int, default=2, help="compositing threads for --step and --demo")
     ap.add_argument("--iterations", type=int, default=None, help="override the fit's iteration count")
     ap.add_argument("--out", type=Path, default=None, help="Markdown file to write")
     args = ap.parse_args(argv)
@@ -249,6 +342,8 @@ def main(argv=None) -> int:
     out_path = args.out or ROOT / "benchmarks" / "results" / ("fit_tiny.md" if args.tiny else "fit.md")
     if args.step:
         return step_main(args.tiny, out_path, args.threads)
+    if args.demo:
+        return demo_main(out_path, args.threads, args.iterations, args.rounds)
     if args.surfel_table:
         return table_main(args.tiny, out_path)
     load = os.getloadavg()[0]

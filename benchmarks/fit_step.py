@@ -2,13 +2,18 @@
 path, in one process; with a profile of where the step goes. Writes benchmarks/results/fit_step.md.
 
     python benchmarks/fit_step.py           # gearbox, 30k Gaussians, 128², 2 compositing threads (issue 19)
+    python benchmarks/fit_step.py --mesh-attraction  # the demo's step: 20k Gaussians on the demo's gearbox mesh,
+                                                     # mesh_attraction 1.0; writes fit_step_attraction.md
     python benchmarks/fit_step.py --tiny    # seconds (CI smoke test); writes fit_step_tiny.md
 
 The scene is ``benchmarks/fit.py``'s ``_step_scene``; the step is ``_runner`` here (as ``trainer._fit``: rasterise
 with absgrad, the 3DGS loss, backward, Adam; torch 1 thread). Legacy = ``nodes/render`` at
 ``benchmarks/support/legacy_raster.LEGACY_COMMIT`` with the step's torch side of then (autograd L1 + D-SSIM,
 ``losses._photometric_autograd``, and torch's per-op Adam); today = the trainer's (``losses.photometric_loss``'s
-closed-form gradient, fused Adam). Both run interleaved (ABBA) on the same Gaussians and views. Reported per path: median wall ms of
+closed-form gradient, fused Adam). "before" = today's code with this wave's two step changes switched off (the photometric loss in one band
+on the calling thread, ``losses.ROW_BAND_MIN_PIXELS``; the mesh-attraction query inside the loss instead of
+prefetched beside the render, ``attraction.PREFETCH``): both give the same bytes, so it is the wave-6 step.
+All paths run interleaved on the same Gaussians and views. Reported per path: median wall ms of
 forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
 2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
 slowest worker (``threads.parallel_log``). The profile (1 thread, CPU ms per step) times every Warp launch
@@ -35,13 +40,17 @@ import fit as fit_bench  # noqa: E402  (benchmarks/fit.py: the step scene and ru
 import legacy_raster  # noqa: E402
 import warp as wp  # noqa: E402
 
-from splatbridge.nodes.fit import losses  # noqa: E402
+from splatbridge.nodes.fit import attraction, losses  # noqa: E402
+from splatbridge.nodes.fit.attraction import MeshDistance  # noqa: E402
 from splatbridge.nodes.fit.model import GROUPS, SplatModel  # noqa: E402
 from splatbridge.nodes.render import autograd as A  # noqa: E402
 from splatbridge.nodes.render import threads  # noqa: E402
 
 FULL = dict(n=30000, views=8, size=128, reps=16, warm=3, profile_steps=8)
 TINY = dict(n=2000, views=2, size=48, reps=2, warm=1, profile_steps=2)
+ATTRACTION = dict(n=20000, views=8, size=128, reps=16, warm=3, profile_steps=8)  # the demo's N and weight
+MESH_ATTRACTION = 1.0  # graphs/bridge.yaml's fitted: mesh_attraction 1.0
+PATHS = ("legacy", "before", "today")
 TARGET_MS = 40.0  # issue 19: fwd + bwd + Adam at 128², 30k Gaussians, 2 threads
 
 
@@ -53,13 +62,28 @@ def _today(*args, **kw):
 
 LRS = {"means": 1.6e-4, "log_scales": 5e-3, "quats": 1e-3, "logit_opacities": 0.05, "sh_dc": 2.5e-3,
        "sh_rest": 1.25e-4}
-LOSS = {"legacy": losses._photometric_autograd, "today": losses.photometric_loss}  # looked up per step (profile)
+LOSS = {"legacy": losses._photometric_autograd, "before": losses.photometric_loss,
+        "today": losses.photometric_loss}  # looked up per step (profile)
+BAND_MIN = losses.ROW_BAND_MIN_PIXELS
 
 
-def _runner(init, cams, gt, rast, path: str):
+def _attraction_scene(P):
+    """The demo's fit inputs at step scale: the gearbox tessellated as graphs/bridge.yaml does (default
+    tolerance), n Poisson samples -> Gaussians, orbit views and Lambert targets; returns the mesh too."""
+    mesh = fit_bench.tessellate_node(fit_bench.template(template="planetary_gearbox"))
+    init = fit_bench.from_samples(fit_bench.poisson_disk(mesh, n=P["n"], seed=0), sh_degree=0)
+    cams = fit_bench.orbit(mesh, n_views=P["views"], width=P["size"], height=P["size"])
+    gt = fit_bench.render_mesh(mesh, cams, light="fixed", supersample=1)
+    return init, cams, gt, mesh
+
+
+def _runner(init, cams, gt, rast, path: str, mesh=None):
     """A closure doing one fit step on its own SplatModel; returns (fwd, bwd, opt) wall seconds and the
-    process CPU seconds of the step. ``path`` "legacy": torch's per-op Adam and the autograd loss."""
+    process CPU seconds of the step. ``path`` "legacy": torch's per-op Adam and the autograd loss; "before":
+    today's code with the loss in one band and no attraction prefetch; "today": the trainer's step. With
+    ``mesh``: + MESH_ATTRACTION x the mean distance to it (its own MeshDistance per path), as the trainer."""
     model = SplatModel(init, 0, LRS, True)
+    attract = MeshDistance(mesh) if mesh is not None else None
     if path == "legacy":
         model.optimizer = torch.optim.Adam([{"params": [model.params[n]], "lr": LRS[n], "name": n} for n in GROUPS],
                                            lr=0.0, eps=1e-15)
@@ -72,12 +96,17 @@ def _runner(init, cams, gt, rast, path: str):
     def step():
         v = state["i"] % len(images)
         state["i"] += 1
+        losses.ROW_BAND_MIN_PIXELS = BAND_MIN if path == "today" else 2**62
         c0 = time.process_time()
         t0 = time.perf_counter()
         p = model.params
+        if attract is not None and path == "today":
+            attract.prefetch(p["means"])
         out = rast(p["means"], p["log_scales"], p["quats"], p["logit_opacities"], model.sh, w2c[v], intr[v],
                    cams.width, cams.height, sh_degree=0, background=bg, absgrad_accum=model.grad_accum)
         loss = LOSS[path](out["rgb"], images[v], 0.2)
+        if attract is not None:
+            loss = loss + MESH_ATTRACTION * attract.loss(p["means"])
         t1 = time.perf_counter()
         loss.backward()
         t2 = time.perf_counter()
@@ -89,19 +118,97 @@ def _runner(init, cams, gt, rast, path: str):
     return step
 
 
+BACKGROUND_CPU: list[float] = []  # CPU seconds of prefetched attraction queries (their own thread)
+
+
+def _count_background():
+    """Record the thread CPU of every ``MeshDistance._closest`` run off the main thread (the prefetch)."""
+    import threading
+
+    closest = MeshDistance._closest
+
+    def run(self, *a, **k):
+        c = time.thread_time()
+        try:
+            return closest(self, *a, **k)
+        finally:
+            if threading.current_thread() is not threading.main_thread():
+                BACKGROUND_CPU.append(time.thread_time() - c)
+
+    MeshDistance._closest = run
+
+
 def _timed_runner(step, log):
-    """Wrap a step: also return the idle 2-core wall estimate from ``log`` (the module's parallel_log)."""
+    """Wrap a step: also return the idle 2-core wall estimate from ``log`` (the module's parallel_log): serial
+    CPU plus each concurrent section's slowest worker; a prefetched attraction query (its own thread) is
+    taken as hidden in idle core time, so that estimate is bounded below by half the step's CPU."""
     def run():
         if log is not None:
             log.clear()
+        BACKGROUND_CPU.clear()
         fwd, bwd, opt, cpu = step()
         idle = float("nan")
         if log is not None:
             par_sum = sum(p[0] for p in log)
             par_max = sum(p[1] for p in log)
-            idle = max(cpu - par_sum, 0.0) + par_max
+            bg = sum(BACKGROUND_CPU)
+            idle = max(max(cpu - bg - par_sum, 0.0) + par_max, cpu / 2 if bg else 0.0)
         return fwd, bwd, opt, cpu, idle
     return run
+
+
+def _timeline(step, n_steps: int, path: str) -> dict[str, tuple[float, float]]:
+    """Where the wall time of a step goes on the benchmark's thread count: (wall ms, CPU ms of all threads)
+    per phase, medians over ``n_steps``; "other" is the step's remainder (autograd, Python glue, allocation)."""
+    import threading
+
+    rec = collections.defaultdict(float)
+    phases = [(A, "_launch_project", "forward: project"),
+              (A, "_bin", "forward: binning (depth sort, emit tiles, tile sort, ranges)"),
+              (A, "_run_dynamic", "forward: composite"),
+              (A, "_run_static", "backward: composite_backward"),
+              (A, "_project_backward", "backward: project_backward"),
+              (torch.optim.Adam, "step", "Adam"),
+              (MeshDistance, "loss", "mesh attraction: loss (waits for its query)")]
+    saved = [(obj, name, getattr(obj, name)) for obj, name, _ in phases]
+
+    def timed(label, fn):
+        def run(*a, **k):
+            if threading.current_thread() is not threading.main_thread():
+                return fn(*a, **k)
+            t, c = time.perf_counter(), time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                rec[label + " wall"] += time.perf_counter() - t
+                rec[label + " cpu"] += time.process_time() - c
+        return run
+
+    for (obj, name, label), (_, _, fn) in zip(phases, saved):
+        setattr(obj, name, timed(label, fn))
+    loss_fn = LOSS[path]
+    LOSS[path] = timed("photometric loss (L1 + D-SSIM, value and gradient)", loss_fn)
+    rows = collections.defaultdict(list)
+    try:
+        for _ in range(n_steps):
+            rec.clear()
+            t = time.perf_counter()
+            fwd, bwd, opt, cpu = step()
+            wall = time.perf_counter() - t
+            rec["other wall"] = wall - sum(v for k, v in rec.items() if k.endswith(" wall"))
+            rec["other cpu"] = cpu - sum(v for k, v in rec.items() if k.endswith(" cpu"))
+            rec["**step** wall"], rec["**step** cpu"] = wall, cpu
+            for k, v in rec.items():
+                rows[k].append(v)
+    finally:
+        for obj, name, fn in saved:
+            setattr(obj, name, fn)
+        LOSS[path] = loss_fn
+    labels = [k[:-5] for k in rows if k.endswith(" wall")]
+    order = [lab for _, _, lab in phases[:3]] + ["photometric loss (L1 + D-SSIM, value and gradient)"] + [
+        lab for _, _, lab in phases[6:]] + [lab for _, _, lab in phases[3:6]] + ["other", "**step**"]
+    return {lab: (float(np.median(rows[lab + " wall"])) * 1e3, float(np.median(rows[lab + " cpu"])) * 1e3)
+            for lab in order if lab in labels}
 
 
 def _profile(step, n_steps: int) -> dict[str, float]:
@@ -120,6 +227,8 @@ def _profile(step, n_steps: int) -> dict[str, float]:
         return run
 
     def w_launch(kernel, *a, **k):
+        if kernel.key.endswith("closest_points"):  # the attraction's, timed as a whole below
+            return launch(kernel, *a, **k)
         return timed(kernel.key + (" (adjoint)" if k.get("adjoint") else ""), launch)(kernel, *a, **k)
 
     total = 0.0
@@ -130,6 +239,8 @@ def _profile(step, n_steps: int) -> dict[str, float]:
     torch.optim.Adam.step = timed("Adam (torch)", adam)
     fn_cls.forward = staticmethod(timed("rasteriser forward, all", r_fwd))
     fn_cls.backward = staticmethod(timed("rasteriser backward, all", r_bwd))
+    closest = MeshDistance._closest
+    MeshDistance._closest = timed("mesh attraction: closest-point query (Warp BVH)", closest)
     try:
         for _ in range(n_steps):
             total += step()[3]
@@ -137,9 +248,10 @@ def _profile(step, n_steps: int) -> dict[str, float]:
         wp.launch, wp.utils.radix_sort_pairs = launch, sort
         LOSS["today"], torch.optim.Adam.step = loss_fn, adam
         fn_cls.forward, fn_cls.backward = staticmethod(r_fwd), staticmethod(r_bwd)
+        MeshDistance._closest = closest
     ms = {k: v / n_steps * 1e3 for k, v in acc.items()}
     r_all = ms.pop("rasteriser forward, all") + ms.pop("rasteriser backward, all")
-    trainer = [k for k in ms if "torch" in k]
+    trainer = [k for k in ms if "torch" in k or k.startswith("mesh attraction")]
     kernels = {k: v for k, v in sorted(ms.items(), key=lambda kv: -kv[1]) if k not in trainer}
     out = {f"rasteriser: {k}": v for k, v in kernels.items()}
     out["rasteriser: Python glue, allocation, torch<->Warp views"] = r_all - sum(kernels.values())
@@ -166,6 +278,8 @@ def _torch_side(init, gt, reps: int) -> dict[str, tuple[float, float]]:
         for p in m.params.values():
             p.grad = torch.randn(p.shape, generator=gen)
 
+    losses.ROW_BAND_MIN_PIXELS = BAND_MIN
+
     def loss_once(k):
         p = pred0.clone().requires_grad_(True)
         LOSS[k](p, img, 0.2).backward()
@@ -190,78 +304,100 @@ def _torch_side(init, gt, reps: int) -> dict[str, tuple[float, float]]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tiny", action="store_true", help="seconds-long smoke run")
+    ap.add_argument("--mesh-attraction", action="store_true",
+                    help="the demo's step: 20k Gaussians, + mesh_attraction 1.0 to the demo's gearbox mesh")
     ap.add_argument("--threads", type=int, default=2, help="compositing threads")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    P = TINY if args.tiny else FULL
-    out_path = args.out or HERE / "results" / ("fit_step_tiny.md" if args.tiny else "fit_step.md")
+    P = TINY if args.tiny else ATTRACTION if args.mesh_attraction else FULL
+    name = "fit_step" + ("_attraction" if args.mesh_attraction else "") + ("_tiny" if args.tiny else "")
+    out_path = args.out or HERE / "results" / (name + ".md")
     torch.set_num_threads(1)  # as inside the fit
     old = legacy_raster.load()
     A.set_threads(args.threads)
     old.set_threads(args.threads)
+    _count_background()
     load0 = os.getloadavg()[0]
-    init, cams, gt = fit_bench._step_scene(dict(P))
-    runs = {"legacy": _timed_runner(_runner(init, cams, gt, old.rasterize, "legacy"),
-                                    getattr(old, "parallel_log", None)),
-            "today": _timed_runner(_runner(init, cams, gt, _today, "today"), threads.parallel_log)}
+    if args.mesh_attraction:
+        init, cams, gt, mesh = _attraction_scene(dict(P))
+    else:
+        (init, cams, gt), mesh = fit_bench._step_scene(dict(P)), None
+    logs = {"legacy": getattr(old, "parallel_log", None), "before": threads.parallel_log, "today": threads.parallel_log}
+    rasts = {"legacy": old.rasterize, "before": _today, "today": _today}
+    runs = {k: _timed_runner(_runner(init, cams, gt, rasts[k], k, mesh), logs[k]) for k in PATHS}
     for _ in range(P["warm"]):
         for f in runs.values():
             f()
     res = {k: [] for k in runs}
+    c0 = time.process_time()
     for i in range(P["reps"]):
-        for k in (("legacy", "today") if i % 2 == 0 else ("today", "legacy")):
+        for k in (PATHS if i % 2 == 0 else PATHS[::-1]):
             res[k].append(runs[k]())
     load1 = os.getloadavg()[0]
     med = {k: np.median(np.asarray(v), 0) * 1e3 for k, v in res.items()}  # fwd, bwd, opt, cpu, idle (ms)
     tot = {k: float(np.median(np.asarray(v)[:, :3].sum(1))) * 1e3 for k, v in res.items()}
+    low = {k: float(np.min(np.asarray(v)[:, :3].sum(1))) * 1e3 for k, v in res.items()}  # least disturbed wall
     best = {k: float(np.min(np.asarray(v)[:, 3])) * 1e3 for k, v in res.items()}  # least disturbed step, CPU ms
 
+    line = _timeline(_runner(init, cams, gt, _today, "today", mesh), max(P["profile_steps"], 4), "today")
     A.set_threads(1)
-    prof = _profile(_runner(init, cams, gt, _today, "today"), P["profile_steps"])
+    prof = _profile(_runner(init, cams, gt, _today, "today", mesh), P["profile_steps"])
     side = _torch_side(init, gt, 4 * P["reps"])
     A.set_threads(args.threads)
 
-    L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''})", "",
-         f"Gearbox (`planetary_gearbox`), {len(init)} Gaussians (seed initialisation), {P['size']}², {P['views']} "
-         f"orbit views, SH degree 0, the trainer's 3DGS loss (0.8 L1 + 0.2 D-SSIM), absgrad on, Adam (legacy: "
-         f"autograd loss and per-op Adam; today: closed-form loss gradient and fused Adam); "
-         f"{args.threads} compositing threads, torch 1 thread (as in the fit). {P['reps']} steps per path, "
-         f"interleaved ABBA after {P['warm']} warm-up steps; legacy = `nodes/render` at "
-         f"{legacy_raster.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py). Load average {load0:.1f} → "
-         f"{load1:.1f} on {os.cpu_count()} cores: other engineers share the machine, so wall times are inflated; "
-         "CPU times and the idle estimate are the figures to compare.", "",
-         "| path | fwd wall (ms) | bwd wall (ms) | Adam wall (ms) | fwd+bwd+Adam wall (ms) | CPU per step, all "
-         "threads (ms) | best CPU per step (ms) | idle 2-core estimate (ms) |", "|---|---|---|---|---|---|---|---|"]
+    scene = (f"the demo's gearbox mesh (`cad.tessellate` default tolerance), {len(init)} Gaussians, + "
+             f"{MESH_ATTRACTION} × the mean distance of the means to it (`fit.attraction`, as graphs/bridge.yaml's "
+             "`fitted`)" if mesh is not None else f"{len(init)} Gaussians (seed initialisation)")
+    L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''}"
+         f"{' --mesh-attraction' if args.mesh_attraction else ''})", "",
+         f"Gearbox (`planetary_gearbox`), {scene}, {P['size']}², {P['views']} "
+         f"orbit views, SH degree 0, the trainer's 3DGS loss (0.8 L1 + 0.2 D-SSIM), absgrad on, Adam; "
+         f"{args.threads} compositing threads, torch 1 intra-op thread (as in the fit). Paths: **legacy** = "
+         f"`nodes/render` at {legacy_raster.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py) with the autograd "
+         "loss and torch's per-op Adam; **before** = today's code with this wave's step changes off (photometric "
+         "loss in one band on the calling thread; attraction query inside the loss), i.e. the wave-6 step, "
+         "the same bytes; **today** = the loss in row bands on the rasteriser's threads and the attraction query "
+         f"prefetched beside the render. {P['reps']} steps per path, interleaved (ABC CBA ...) after {P['warm']} "
+         f"warm-up steps. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: other engineers "
+         "share the machine, so wall times are inflated; compare paths within this table (same process, "
+         "interleaved), the CPU times and the idle estimate.", "",
+         "| path | fwd wall (ms) | bwd wall (ms) | Adam wall (ms) | fwd+bwd+Adam wall, median (ms) | least "
+         "disturbed wall (ms) | CPU per step, all threads (ms) | best CPU per step (ms) | idle 2-core estimate (ms) |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for k in runs:
         f, b, o, c, e = med[k]
-        L.append(f"| {k} | {f:.1f} | {b:.1f} | {o:.1f} | {tot[k]:.1f} | {c:.1f} | {best[k]:.1f} | "
+        L.append(f"| {k} | {f:.1f} | {b:.1f} | {o:.1f} | {tot[k]:.1f} | {low[k]:.1f} | {c:.1f} | {best[k]:.1f} | "
                  f"{'-' if np.isnan(e) else f'{e:.1f}'} |")
-    ratio_e = med["legacy"][4] / med["today"][4] if not np.isnan(med["legacy"][4]) else float("nan")
-    L += [f"| **ratio legacy / today** | {med['legacy'][0] / med['today'][0]:.2f}× | "
-          f"{med['legacy'][1] / med['today'][1]:.2f}× | {med['legacy'][2] / med['today'][2]:.2f}× | "
-          f"**{tot['legacy'] / tot['today']:.2f}×** | **{med['legacy'][3] / med['today'][3]:.2f}×** | "
-          f"{best['legacy'] / best['today']:.2f}× | {'-' if np.isnan(ratio_e) else f'{ratio_e:.2f}×'} |", "",
-          "CPU per step: median over the steps; best: the least disturbed step (the minimum), the steadier "
-          "figure on a loaded machine. "
-          f"{'(Tiny scene, not the demo) ' if args.tiny else ''}The demo fits 1000 steps at 128²: from CPU per "
-          "step × 1000 that is "
-          f"{med['today'][3]:.0f} s of CPU today (best step: {best['today']:.0f} s) against "
-          f"{med['legacy'][3]:.0f} s ({best['legacy']:.0f} s) before issue 19, spread over 2 cores where the "
-          "compositing and projection run in parallel (the idle estimate), plus density control, evaluations "
-          "and I/O.", ""]
-    L += ["The torch side alone (CPU ms, median of interleaved calls in this process; legacy: autograd through "
-          "the conv2d blurs and torch's per-op Adam; today: `losses.photometric_loss`'s closed-form gradient with "
-          "banded-matrix blurs and the fused Adam):", "", "| part | legacy | today | ratio |", "|---|---|---|---|"]
+    for base in ("legacy", "before"):
+        re = med[base][4] / med["today"][4] if not np.isnan(med[base][4]) else float("nan")
+        L.append(f"| **ratio {base} / today** | {med[base][0] / med['today'][0]:.2f}× | "
+                 f"{med[base][1] / med['today'][1]:.2f}× | {med[base][2] / med['today'][2]:.2f}× | "
+                 f"**{tot[base] / tot['today']:.2f}×** | {low[base] / low['today']:.2f}× | "
+                 f"**{med[base][3] / med['today'][3]:.2f}×** | {best[base] / best['today']:.2f}× | "
+                 f"{'-' if np.isnan(re) else f'{re:.2f}×'} |")
+    L += ["", "CPU per step: median over the steps; best: the least disturbed step (the minimum). Idle 2-core "
+          "estimate: serial CPU plus each concurrent section's slowest worker (`threads.parallel_log`); a "
+          "prefetched attraction query, on its own thread, is counted as hidden in idle core time, with half the "
+          f"step's CPU as the floor. {'(Tiny scene, not the demo.) ' if args.tiny else ''}", ""]
+    L += [f"Where the wall time of today's step goes ({args.threads} threads, median of "
+          f"{max(P['profile_steps'], 4)} steps; CPU of all threads during each phase, so a phase with CPU ≈ wall "
+          "left one core idle, and the prefetched attraction query's CPU lands in whichever phases it overlapped):",
+          "", "| phase | wall ms | CPU ms |", "|---|---|---|"]
+    L += [f"| {k} | {w:.2f} | {c:.2f} |" for k, (w, c) in line.items()]
+    L += ["", "The torch side alone (CPU ms, 1 thread, median of interleaved calls in this process; legacy: autograd "
+          "through the conv2d blurs and torch's per-op Adam; today: `losses.photometric_loss`'s closed-form "
+          "gradient with banded-matrix blurs and the fused Adam):", "", "| part | legacy | today | ratio |",
+          "|---|---|---|---|"]
     L += [f"| {k} | {a:.2f} | {b:.2f} | {a / b:.2f}× |" for k, (a, b) in side.items()]
-    L += [""]
-    L += ["Where a step goes (today, 1 thread, CPU ms per step, "
+    L += ["", "Where a step goes (today, 1 thread, CPU ms per step, "
           f"mean of {P['profile_steps']} steps):", "", "| part | CPU ms |", "|---|---|"]
     L += [f"| {k} | {v:.2f} |" for k, v in prof.items()]
     idle = med["today"][4]
-    L += ["", f"Target fwd+bwd+Adam <= {TARGET_MS:.0f} ms on 2 threads: measured wall {tot['today']:.1f} ms under "
-          f"the load above ({'met' if tot['today'] <= TARGET_MS else 'not met'}); idle 2-core estimate "
-          f"{idle:.1f} ms ({'met' if idle <= TARGET_MS else 'not met'}). 1000 steps at the idle estimate: "
-          f"{idle:.1f} s of rasterising + loss + Adam (the demo's fit adds density control, evaluations and I/O).", ""]
+    L += ["", f"Target fwd+bwd+Adam <= {TARGET_MS:.0f} ms on 2 threads (issue 19, the 30k step): today's median "
+          f"wall {tot['today']:.1f} ms under the load above, least disturbed {low['today']:.1f} ms; idle 2-core "
+          f"estimate {idle:.1f} ms ({'met' if idle <= TARGET_MS else 'not met'}). Ratio against legacy (target 3×): "
+          f"{tot['legacy'] / tot['today']:.2f}× wall, {med['legacy'][3] / med['today'][3]:.2f}× CPU. 1000 steps at "
+          f"the idle estimate: {idle:.1f} s (the demo's fit adds density control, evaluations and I/O).", ""]
     text = "\n".join(L)
     print(text)
     out_path.write_text(text + "\n")
