@@ -198,9 +198,9 @@ def _demo_path(path: str):
     """Switch this wave's two step changes off ("before": the wave-6 step, the same bytes) or on ("today")."""
     from splatbridge.nodes.fit import attraction, losses
 
-    if not hasattr(losses, "_BAND_MIN_DEFAULT"):
-        losses._BAND_MIN_DEFAULT = losses.ROW_BAND_MIN_PIXELS
-    losses.ROW_BAND_MIN_PIXELS = losses._BAND_MIN_DEFAULT if path == "today" else 2**62
+    if not hasattr(losses, "_BLOCK_DEFAULT"):
+        losses._BLOCK_DEFAULT = losses.BLUR_BLOCK
+    losses.BLUR_BLOCK = losses._BLOCK_DEFAULT if path == "today" else 0
     attraction.PREFETCH = path == "today"
 
 
@@ -236,9 +236,9 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
              f"graphs/bridge.yaml's `fitted` node: its inputs built by its upstream ops with the graph's params, then "
              f"`fit_gaussians` with its params ({', '.join(f'{k}: {v}' for k, v in params.items())}): "
              f"{len(init)} initial Gaussians, {len(cams)} views at {cams.width}², {it} steps; {threads} compositing "
-             f"threads, torch 1 thread. **before** = today's code with the photometric loss in one band and the "
-             f"attraction query inside the loss (the wave-6 step); **today** = the loss in row bands on the "
-             f"rasteriser's threads and the query prefetched beside the render. {rounds} rounds, alternated (AB BA "
+             f"threads, torch 1 thread. **before** = today's code with the loss's blurs as one whole-matrix GEMM "
+             f"per axis and the attraction query inside the loss (the wave-6 step); **today** = blocked band GEMMs "
+             f"and the query prefetched beside the render. {rounds} rounds, alternated (AB BA "
              f"...) in one process. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores (shared "
              "machine: wall times are inflated; compare the paths, and the CPU).", "",
              "| path | fit wall (s), median | fit wall, least disturbed (s) | CPU (s), median | held-out PSNR (dB) |",

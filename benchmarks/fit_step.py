@@ -10,9 +10,9 @@ The scene is ``benchmarks/fit.py``'s ``_step_scene``; the step is ``_runner`` he
 with absgrad, the 3DGS loss, backward, Adam; torch 1 thread). Legacy = ``nodes/render`` at
 ``benchmarks/support/legacy_raster.LEGACY_COMMIT`` with the step's torch side of then (autograd L1 + D-SSIM,
 ``losses._photometric_autograd``, and torch's per-op Adam); today = the trainer's (``losses.photometric_loss``'s
-closed-form gradient, fused Adam). "before" = today's code with this wave's two step changes switched off (the photometric loss in one band
-on the calling thread, ``losses.ROW_BAND_MIN_PIXELS``; the mesh-attraction query inside the loss instead of
-prefetched beside the render, ``attraction.PREFETCH``): both give the same bytes, so it is the wave-6 step.
+closed-form gradient, fused Adam). "before" = today's code with this wave's two step changes switched off (the loss's blurs as one whole-matrix
+GEMM per axis, ``losses.BLUR_BLOCK = 0``; the mesh-attraction query inside the loss instead of prefetched
+beside the render, ``attraction.PREFETCH``): both give the same bytes, so it is the wave-6 step.
 All paths run interleaved on the same Gaussians and views. Reported per path: median wall ms of
 forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
 2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
@@ -64,7 +64,7 @@ LRS = {"means": 1.6e-4, "log_scales": 5e-3, "quats": 1e-3, "logit_opacities": 0.
        "sh_rest": 1.25e-4}
 LOSS = {"legacy": losses._photometric_autograd, "before": losses.photometric_loss,
         "today": losses.photometric_loss}  # looked up per step (profile)
-BAND_MIN = losses.ROW_BAND_MIN_PIXELS
+BLOCK = losses.BLUR_BLOCK
 
 
 def _attraction_scene(P):
@@ -80,7 +80,7 @@ def _attraction_scene(P):
 def _runner(init, cams, gt, rast, path: str, mesh=None):
     """A closure doing one fit step on its own SplatModel; returns (fwd, bwd, opt) wall seconds and the
     process CPU seconds of the step. ``path`` "legacy": torch's per-op Adam and the autograd loss; "before":
-    today's code with the loss in one band and no attraction prefetch; "today": the trainer's step. With
+    today's code with whole-matrix blur GEMMs and no attraction prefetch; "today": the trainer's step. With
     ``mesh``: + MESH_ATTRACTION x the mean distance to it (its own MeshDistance per path), as the trainer."""
     model = SplatModel(init, 0, LRS, True)
     attract = MeshDistance(mesh) if mesh is not None else None
@@ -96,7 +96,7 @@ def _runner(init, cams, gt, rast, path: str, mesh=None):
     def step():
         v = state["i"] % len(images)
         state["i"] += 1
-        losses.ROW_BAND_MIN_PIXELS = BAND_MIN if path == "today" else 2**62
+        losses.BLUR_BLOCK = BLOCK if path == "today" else 0
         c0 = time.process_time()
         t0 = time.perf_counter()
         p = model.params
@@ -278,7 +278,7 @@ def _torch_side(init, gt, reps: int) -> dict[str, tuple[float, float]]:
         for p in m.params.values():
             p.grad = torch.randn(p.shape, generator=gen)
 
-    losses.ROW_BAND_MIN_PIXELS = BAND_MIN
+    losses.BLUR_BLOCK = BLOCK
 
     def loss_once(k):
         p = pred0.clone().requires_grad_(True)
@@ -355,8 +355,8 @@ def main(argv=None) -> int:
          f"{args.threads} compositing threads, torch 1 intra-op thread (as in the fit). Paths: **legacy** = "
          f"`nodes/render` at {legacy_raster.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py) with the autograd "
          "loss and torch's per-op Adam; **before** = today's code with this wave's step changes off (photometric "
-         "loss in one band on the calling thread; attraction query inside the loss), i.e. the wave-6 step, "
-         "the same bytes; **today** = the loss in row bands on the rasteriser's threads and the attraction query "
+         "loss's blurs as one whole-matrix GEMM per axis; attraction query inside the loss), i.e. the wave-6 "
+         "step, the same bytes; **today** = blocked band GEMMs (`losses.BLUR_BLOCK`) and the attraction query "
          f"prefetched beside the render. {P['reps']} steps per path, interleaved (ABC CBA ...) after {P['warm']} "
          f"warm-up steps. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: other engineers "
          "share the machine, so wall times are inflated; compare paths within this table (same process, "

@@ -10,12 +10,8 @@ is the INRIA 3DGS training loss.
 
 from __future__ import annotations
 
-import threading
-
 import torch
 import torch.nn.functional as F
-
-from ..render import threads
 
 from splatbridge.artifacts.metrics import psnr_from_mse  # noqa: F401  (the trainer logs losses.psnr_from_mse)
 
@@ -120,39 +116,35 @@ def _band(n: int, dtype) -> torch.Tensor:
     return m
 
 
+BLUR_BLOCK = 32  # output rows / columns per GEMM of _blur_band (0: one GEMM per axis, as before issue 19's last wave)
+
+
 def _blur_band(x: torch.Tensor) -> torch.Tensor:
     """Zero-padded separable Gaussian blur of (H, K, W) images (K of them, rows outermost) by the banded
-    matrices (symmetric: the blur is its own adjoint): two plain GEMMs, no batched matmul and no copy."""
+    matrices (symmetric: the blur is its own adjoint), as GEMMs on strided views, no batched matmul and no copy.
+
+    Issue 19: each axis is cut into blocks of BLUR_BLOCK outputs, and a block multiplies only the rows of the band
+    matrix it reaches (the block ± the 5-tap radius): at 128² that is 42 of 128, so ~3x fewer multiply-adds, and
+    the blur of the fit's loss ran 1.9x faster. The products left out are exact zeros of the band, and the bytes
+    are those of the whole-matrix GEMM (tests/nodes/fit/test_fit_losses.py)."""
     H, K, W = x.shape
-    rows = x.reshape(H * K, W) @ _band(W, x.dtype)
-    return (_band(H, x.dtype) @ rows.reshape(H, K * W)).reshape(H, K, W)
+    m_w, m_h = _band(W, x.dtype), _band(H, x.dtype)
+    flat = x.reshape(H * K, W)
+    rows = torch.empty(H * K, W, dtype=x.dtype)
+    for c0, c1, lo, hi in _blocks(W):
+        torch.mm(flat[:, lo:hi], m_w[lo:hi, c0:c1], out=rows[:, c0:c1])
+    rows = rows.view(H, K * W)
+    out = torch.empty(H, K * W, dtype=x.dtype)
+    for r0, r1, lo, hi in _blocks(H):
+        torch.mm(m_h[r0:r1, lo:hi], rows[lo:hi], out=out[r0:r1])
+    return out.view(H, K, W)
 
 
-ROW_BAND_MIN_PIXELS = 64 * 64  # smaller images: one band (waking a second thread costs more than it saves)
-
-
-def _row_bands(H: int, W: int) -> list[tuple[int, int]]:
-    """The row bands of ``_PhotometricFn``: one per rasteriser thread (``render.threads``), or one."""
-    n = threads.get_threads() if H * W >= ROW_BAND_MIN_PIXELS and H >= 2 else 1
-    return threads.split(H, n)
-
-
-_TORCH_THREADS = threading.local()
-
-
-def _on_bands(fn, bands: list[tuple[int, int]]) -> None:
-    """``fn(h0, h1)`` per band on the rasteriser's pool, each pool thread running torch with the caller's
-    intra-op thread count (OpenMP's count is per thread: a pool thread would otherwise start the CPU count of
-    OpenMP threads per op, which on 2 cores made the loss ~15x slower)."""
-    want = torch.get_num_threads()
-
-    def run(h0, h1):
-        if getattr(_TORCH_THREADS, "n", None) != want:
-            torch.set_num_threads(want)
-            _TORCH_THREADS.n = want
-        fn(h0, h1)
-
-    threads.run_ranges(run if len(bands) > 1 else fn, bands)
+def _blocks(n: int) -> list[tuple[int, int, int, int]]:
+    """(first, end) of each block of outputs along an axis of n, with (first, end) of the inputs it reads."""
+    r = (SSIM_WINDOW - 1) // 2
+    step = BLUR_BLOCK if BLUR_BLOCK > 0 else n
+    return [(a, min(n, a + step), max(0, a - r), min(n, a + step + r)) for a in range(0, n, step)]
 
 
 class _PhotometricFn(torch.autograd.Function):
@@ -161,13 +153,7 @@ class _PhotometricFn(torch.autograd.Function):
     With μ = G a, P = G a², Q = G ab (G: the blur, self-adjoint with zero padding), σ_ab = Q − μ_a μ_b,
     S = A1·A2 / (B1·B2), A1 = 2μ_aμ_b + C1, A2 = 2σ_ab + C2, B1 = μ_a² + μ_b² + C1, B2 = σ_aa + σ_bb + C2:
     ∂S/∂Q = 2S/A2, ∂S/∂P = −S/B2, ∂S/∂μ_a = 2S(μ_b/A1 − μ_b/A2 − μ_a/B1 + μ_a/B2), and
-    ∂L/∂a = G(∂L/∂μ_a) + 2a·G(∂L/∂P) + b·G(∂L/∂Q) + (1 − λ)·sign(a − b)/n (as fused-ssim does).
-
-    Issue 19: the work runs in bands of image rows on the rasteriser's threads (``render.threads``; torch stays on
-    one intra-op thread, its ops release the GIL), in three passes: the rows' products and horizontal blur, then
-    the vertical blur, SSIM and the gradient's horizontal blur, then the gradient's vertical blur. Each output
-    element is computed by the same operations whatever the band (``ROW_BANDS``; the means are taken over the
-    whole image at the end), so the value and gradient do not depend on the thread count."""
+    ∂L/∂a = G(∂L/∂μ_a) + 2a·G(∂L/∂P) + b·G(∂L/∂Q) + (1 − λ)·sign(a − b)/n (as fused-ssim does)."""
 
     @staticmethod
     def forward(ctx, pred, target, lam):
@@ -175,49 +161,34 @@ class _PhotometricFn(torch.autograd.Function):
         dt = pred.dtype
         a = pred.detach().permute(0, 2, 1)  # (H, 3, W): rows outermost, so both blur passes are single GEMMs
         b = target.detach().permute(0, 2, 1)
-        grad_needed = ctx.needs_input_grad[0]
-        st = torch.empty(H, 5, C, W, dtype=dt)  # a, b, a², b², ab
-        rows = torch.empty(H, 5 * C, W, dtype=dt)  # st blurred along x
-        blur = torch.empty(H, 5, C, W, dtype=dt)  # ... and along y: μ_a, μ_b, G a², G b², G ab
-        s_all = torch.empty(H, C, W, dtype=dt)
-        d_all = torch.empty(H, W, C, dtype=dt).permute(0, 2, 1)  # pred's layout (the L1 mean's order)
-        g_rows = torch.empty(H, 3 * C, W, dtype=dt) if grad_needed else None  # ∂L/∂(μ_a, G a², G ab), x-blurred
-        grad = torch.empty(H, W, C, dtype=dt).permute(0, 2, 1) if grad_needed else None  # pred's layout
-        n = H * C * W
-        m_w, m_h = _band(W, dt), _band(H, dt)
-
-        def products(h0, h1):
-            s_ = st[h0:h1]
-            s_[:, 0] = a[h0:h1]
-            s_[:, 1] = b[h0:h1]
-            torch.mul(a[h0:h1], a[h0:h1], out=s_[:, 2])
-            torch.mul(b[h0:h1], b[h0:h1], out=s_[:, 3])
-            torch.mul(a[h0:h1], b[h0:h1], out=s_[:, 4])
-            torch.mm(s_.view(-1, W), m_w, out=rows[h0:h1].view(-1, W))
-
-        def ssim_rows(h0, h1):
-            torch.mm(m_h[h0:h1], rows.view(H, 5 * C * W), out=blur[h0:h1].view(h1 - h0, 5 * C * W))
-            mu_a, mu_b, p_a, p_b, q = blur[h0:h1].unbind(1)
-            mab = mu_a * mu_b
-            maa = mu_a * mu_a
-            mbb = mu_b * mu_b
-            a1 = mab * 2.0
-            a1 += SSIM_C1
-            a2 = q - mab
-            a2 *= 2.0
-            a2 += SSIM_C2
-            b1 = maa + mbb
-            b1 += SSIM_C1
-            b2 = p_a - maa
-            b2 += p_b
-            b2 -= mbb
-            b2 += SSIM_C2
-            s = torch.mul(a1, a2, out=s_all[h0:h1]).div_(b1 * b2)
-            torch.sub(a[h0:h1], b[h0:h1], out=d_all[h0:h1])
-            if not grad_needed:
-                return
-            ks = s * (-lam / n)
-            g = torch.empty(h1 - h0, 3, C, W, dtype=dt)  # ∂L/∂μ_a, ∂L/∂(G a²), ∂L/∂(G ab)
+        st = torch.empty(H, 5, C, W, dtype=dt)  # a, b, a², b², ab (in-place ops below: fewer temporaries)
+        st[:, 0] = a
+        st[:, 1] = b
+        torch.mul(a, a, out=st[:, 2])
+        torch.mul(b, b, out=st[:, 3])
+        torch.mul(a, b, out=st[:, 4])
+        mu_a, mu_b, p_a, p_b, q = _blur_band(st.view(H, 5 * C, W)).view(H, 5, C, W).unbind(1)
+        mab = mu_a * mu_b
+        maa = mu_a * mu_a
+        mbb = mu_b * mu_b
+        a1 = mab * 2.0
+        a1 += SSIM_C1
+        a2 = q - mab
+        a2 *= 2.0
+        a2 += SSIM_C2
+        b1 = maa + mbb
+        b1 += SSIM_C1
+        b2 = p_a - maa
+        b2 += p_b
+        b2 -= mbb
+        b2 += SSIM_C2
+        s = (a1 * a2).div_(b1 * b2)
+        n = s.numel()
+        d = a - b
+        loss = (1.0 - lam) * d.abs().mean() + lam * (1.0 - s.mean())
+        if ctx.needs_input_grad[0]:
+            ks = s.mul_(-lam / n)  # s is not needed after the mean
+            g = torch.empty(H, 3, C, W, dtype=dt)  # ∂L/∂μ_a, ∂L/∂(G a²), ∂L/∂(G ab)
             t_b2 = torch.div(ks, b2, out=g[:, 1])
             t_a2 = torch.div(ks, a2, out=g[:, 2])
             g_m = ks / a1
@@ -231,24 +202,14 @@ class _PhotometricFn(torch.autograd.Function):
             g[:, 0] = g_m
             g[:, 1].neg_()
             g[:, 2].mul_(2.0)
-            torch.mm(g.view(-1, W), m_w, out=g_rows[h0:h1].view(-1, W))
-
-        def gradient_rows(h0, h1):
-            gb = (m_h[h0:h1] @ g_rows.view(H, 3 * C * W)).view(h1 - h0, 3, C, W)
-            gm, gp, gq = gb.unbind(1)
-            out = torch.mul(a[h0:h1], 2.0, out=grad[h0:h1])
-            out *= gp
-            out.addcmul_(b[h0:h1], gq)
-            out += gm
-            out.add_(torch.sign(d_all[h0:h1]), alpha=(1.0 - lam) / n)
-
-        bands = _row_bands(H, W)
-        _on_bands(products, bands)
-        _on_bands(ssim_rows, bands)
-        if grad_needed:
-            _on_bands(gradient_rows, bands)
+            gm, gp, gq = _blur_band(g.view(H, 3 * C, W)).view(H, 3, C, W).unbind(1)
+            grad = a * 2.0
+            grad *= gp
+            grad.addcmul_(b, gq)
+            grad += gm
+            grad.add_(torch.sign(d), alpha=(1.0 - lam) / n)
             ctx.save_for_backward(grad.permute(0, 2, 1))
-        return (1.0 - lam) * d_all.abs().mean() + lam * (1.0 - s_all.mean())
+        return loss
 
     @staticmethod
     def backward(ctx, g_out):

@@ -62,43 +62,23 @@ def test_closed_form_photometric_gradient_matches_autograd_and_differences():
     torch.testing.assert_close(t32.grad.double(), grads[1], rtol=1e-4, atol=1e-4 * float(grads[1].abs().max()))
 
 
-def test_photometric_loss_in_row_bands_is_the_same_bytes_on_any_thread_count(monkeypatch):
-    """issue 19: at fit sizes _PhotometricFn runs in row bands on the rasteriser's threads. Each band's pool
-    thread runs torch on the caller's one thread (OpenMP's count is per thread); a thread count gives the same
-    bytes run after run, other counts agree to rounding (a GEMM on a band of rows may sum in another order),
-    and float64 equals plain autograd."""
-    from splatbridge.nodes.render import threads
-
-    rng = np.random.default_rng(7)
-    a = rng.random((70, 66, 3))  # over ROW_BAND_MIN_PIXELS: banded on 2+ threads
-    b = np.clip(a + 0.1 * rng.standard_normal(a.shape), 0, 1)
-    seen = []
-    on_bands = losses._on_bands
-    monkeypatch.setattr(losses, "_on_bands", lambda fn, bands: (seen.append(len(bands)), on_bands(fn, bands))[1])
-    out = {}
-    for dt in (torch.float32, torch.float64):
-        for n in (1, 2, 3, 2):
-            monkeypatch.setattr(threads, "_N_THREADS", n)
-            ta = torch.tensor(a, dtype=dt, requires_grad=True)
-            v = losses.photometric_loss(ta, torch.tensor(b, dtype=dt), 0.2)
-            v.backward()
-            if (dt, n) in out:  # the second 2-thread run: the same bytes
-                assert torch.equal(v.detach(), out[dt, n][0]) and torch.equal(ta.grad, out[dt, n][1]), dt
-            out[dt, n] = (v.detach(), ta.grad)
-        eps = torch.finfo(dt).eps
-        for n in (2, 3):
-            torch.testing.assert_close(out[dt, n][0], out[dt, 1][0], rtol=8 * eps, atol=0)
-            torch.testing.assert_close(out[dt, n][1], out[dt, 1][1], rtol=0, atol=64 * eps * float(out[dt, 1][1].abs().max()))
-    assert seen == [1, 1, 1, 2, 2, 2, 3, 3, 3, 2, 2, 2] * 2
-    ta = torch.tensor(a, requires_grad=True)
-    ref = losses._photometric_autograd(ta, torch.tensor(b), 0.2)
-    ref.backward()
-    assert float(out[torch.float64, 2][0]) == pytest.approx(float(ref.detach()), abs=1e-14)
-    torch.testing.assert_close(out[torch.float64, 2][1], ta.grad, rtol=1e-9, atol=1e-14)
-    monkeypatch.setattr(threads, "_N_THREADS", 2)
-    counts = []
-    on_bands(lambda h0, h1: counts.append(torch.get_num_threads()), threads.split(64, 2))
-    assert counts == [torch.get_num_threads()] * 2
+def test_blocked_band_blur_matches_the_convolution_with_a_third_of_the_work(monkeypatch):
+    """issue 19: _blur_band multiplies each block of BLUR_BLOCK outputs by the band rows it reaches only. Against
+    the zero-padded conv2d blur (float64, sizes that are not multiples of the block, one smaller than the
+    window), with float32 within rounding; at the fit's 128² the GEMMs do <= 40 % of the whole-matrix work."""
+    rng = np.random.default_rng(8)
+    taps = losses._gaussian_taps(dtype=torch.float64)
+    for H, K, W in ((70, 4, 45), (128, 15, 128), (9, 2, 33)):
+        x = torch.tensor(rng.standard_normal((H, K, W)))
+        ref = losses._blur(x.permute(1, 0, 2)[None], taps, "zeros")[0].permute(1, 0, 2)
+        torch.testing.assert_close(losses._blur_band(x), ref, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(losses._blur_band(x.float()).double(), ref, rtol=0, atol=2e-6)
+    macs = []
+    mm = torch.mm
+    monkeypatch.setattr(torch, "mm", lambda a, b, **k: (macs.append(a.shape[0] * a.shape[1] * b.shape[1]),
+                                                        mm(a, b, **k))[1])
+    losses._blur_band(torch.zeros(128, 15, 128))
+    assert sum(macs) <= 0.4 * 2 * (128 * 15) * 128 * 128, sum(macs)
 
 
 def _plane_depth(n_world, d0, w2c, K, H, W):
