@@ -69,6 +69,21 @@ def _kernel():
     return _KERNEL
 
 
+def _loaded_kernel():
+    """The query kernel with its Warp module compiled and loaded (on the calling thread)."""
+    global _LOADED
+    kernel = _kernel()
+    if not _LOADED:
+        import warp as wp
+
+        wp.load_module(kernel.module, device="cpu")
+        _LOADED = True
+    return kernel
+
+
+_LOADED = False
+
+
 class MeshDistance:
     """Closest-point queries against one triangle mesh (BVH built once, reused every step).
 
@@ -103,6 +118,7 @@ class MeshDistance:
         tensor takes its answer (a changed or other tensor: ``loss`` queries again itself). The points are
         copied here, so the query never reads memory the optimiser is writing."""
         self._settle()
+        _loaded_kernel()  # compiled here: Warp's code generation must not run on two threads at once
         pts = means.detach().cpu().numpy().astype(np.float32, copy=True).reshape(-1, 3)
         self._pending = (self._key(means), _background().submit(self._closest, pts, False))
 
