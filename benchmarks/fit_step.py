@@ -393,6 +393,16 @@ def main(argv=None) -> int:
           f"mean of {P['profile_steps']} steps):", "", "| part | CPU ms |", "|---|---|"]
     L += [f"| {k} | {v:.2f} |" for k, v in prof.items()]
     idle = med["today"][4]
+    if mesh is not None:
+        L += ["", "The issue's <= 40 ms target is for the 30k step without attraction (`fit_step.md`); this is the "
+              f"demo's step. Today: median wall {tot['today']:.1f} ms under the load above, least disturbed "
+              f"{low['today']:.1f} ms, idle 2-core estimate {idle:.1f} ms (the prefetched query taken as hidden: a "
+              f"lower bound); 1000 steps at that estimate: {idle:.1f} s, at half the CPU per step "
+              f"{med['today'][3] / 2:.1f} s (the demo's fit adds density control, evaluations and I/O).", ""]
+        text = "\n".join(L)
+        print(text)
+        out_path.write_text(text + "\n")
+        return 0
     L += ["", f"Target fwd+bwd+Adam <= {TARGET_MS:.0f} ms on 2 threads (issue 19, the 30k step): today's median "
           f"wall {tot['today']:.1f} ms under the load above, least disturbed {low['today']:.1f} ms; idle 2-core "
           f"estimate {idle:.1f} ms ({'met' if idle <= TARGET_MS else 'not met'}). Ratio against legacy (target 3×): "

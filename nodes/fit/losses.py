@@ -159,7 +159,7 @@ class _PhotometricFn(torch.autograd.Function):
     def forward(ctx, pred, target, lam):
         H, W, C = pred.shape
         dt = pred.dtype
-        a = pred.detach().permute(0, 2, 1)  # (H, 3, W): rows outermost, so both blur passes are single GEMMs
+        a = pred.detach().permute(0, 2, 1)  # (H, 3, W): rows outermost, so both blur passes are plain GEMMs
         b = target.detach().permute(0, 2, 1)
         st = torch.empty(H, 5, C, W, dtype=dt)  # a, b, a², b², ab (in-place ops below: fewer temporaries)
         st[:, 0] = a

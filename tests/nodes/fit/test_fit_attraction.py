@@ -146,3 +146,26 @@ def test_prefetched_query_is_the_loss_query_run_beside_the_step(monkeypatch):
     background = [c for c in calls if c[0] != main]
     assert len(background) == 4 and all(c[0].startswith("splat-attract") and c[1] is False for c in background)
     assert [c for c in calls if c[0] == main] == [(main, True)]  # the stale step only
+
+
+def test_fit_with_prefetched_queries_gives_the_same_bytes(monkeypatch):
+    """The trainer prefetches each step's query (attraction.PREFETCH); a fit with it gives the bytes of one
+    that queries inside the loss, and it prefetched once per step."""
+    from splatbridge.nodes.fit import attraction
+
+    mesh = sphere_box_mesh()
+    cams = orbit_cameras(4, 32)
+    target = raycast_render(mesh, cams)
+    g0 = surface_gaussians(mesh, 300, seed=4)
+    cfg = FitConfig(iterations=12, mesh_attraction=2.0, densify=False, seed=0)
+    calls = []
+    prefetch = MeshDistance.prefetch
+    monkeypatch.setattr(MeshDistance, "prefetch", lambda self, m: (calls.append(1), prefetch(self, m))[1])
+    out = {}
+    for on in (False, True):
+        monkeypatch.setattr(attraction, "PREFETCH", on)
+        g = fit_gaussians(g0, cams, target, mesh, cfg).gaussians
+        out[on] = [g.means, g.log_scales, g.quats, g.logit_opacities, g.sh]
+    assert len(calls) == 12
+    for a, b in zip(out[False], out[True]):
+        np.testing.assert_array_equal(a, b)
