@@ -6,8 +6,11 @@ Per part (the mesh's part ids; connected components when it has one part):
    (the two caps), the caps at two heights, and the side explained by the mid-height profile (below).
 2. **Profile.** The whole mesh is sliced at the part's mid-height (touching parts of an extracted mesh may
    share one surface there), the slice rasterised at a fine pixel (inside by scan-line parity, a signed
-   distance to the slice segments), each inside pixel labelled with the part of its nearest segment, and
-   the part's zero contours taken with sub-pixel accuracy (skimage ``find_contours``): outer loops and holes.
+   distance to the slice segments), each inside pixel labelled with the part of its nearest segment. The same
+   is done at ``PROFILE_SLICES`` heights between 15 % and 85 % of the part's height, and the profile is the
+   zero contour (sub-pixel, skimage ``find_contours``) of the per-pixel median of those signed distance
+   fields: a prism's side is the same curve at every height, so the median is a denoised profile (an
+   extracted surface's scatter and local defects differ between heights): outer loops and holes.
 3. **Segmentation.** Each loop is cut into straight lines, circular arcs and free-form runs by region growing
    along the loop (max fit error ``tolerance``). A fit error alone cannot tell an involute flank from an arc
    (a 20°-involute gear flank of module 2 lies within 0.024 mm of its best circle), so an arc is kept only
@@ -135,14 +138,14 @@ def slice_segments(V: np.ndarray, F: np.ndarray, d: np.ndarray, h: float):
     return np.stack([cross(a, b), cross(a, c)], 1), cut
 
 
-def part_contours(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray, hi: np.ndarray, px: float,
-                  seg_normal: np.ndarray | None = None):
-    """Closed sub-pixel contours (lists of (M, 2) uv arrays) of the region inside the slice (segments seg2
-    (S, 2, 2)) whose nearest segment belongs to ``part``, within the window [lo, hi]."""
-    from skimage.measure import find_contours
-
+def part_field(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray, hi: np.ndarray, px: float,
+               seg_normal: np.ndarray | None = None, clip: float | None = None, mask: np.ndarray | None = None):
+    """Signed distance (H, W), clipped to +-clip (default 4 px), of the pixel centres of the window [lo, hi] to
+    the region inside the slice (segments seg2 (S, 2, 2)) whose nearest segment belongs to ``part``: positive
+    inside it. With ``mask`` (H, W) only those pixels are computed (the rest nan)."""
     W = int(np.ceil((hi[0] - lo[0]) / px)) + 1
     H = int(np.ceil((hi[1] - lo[1]) / px)) + 1
+    clip = 4 * px if clip is None else clip
     # inside: scan-line parity (crossings left of the window count; right of it do not)
     a, b = seg2[:, 0], seg2[:, 1]
     y0, y1 = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
@@ -164,29 +167,44 @@ def part_contours(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndar
     kk = np.repeat(np.arange(len(seg2)), m + 1)
     tt = (np.arange((m + 1).sum()) - np.repeat(np.cumsum(m + 1) - (m + 1), m + 1)) / np.repeat(m, m + 1)
     Q = a[kk] + tt[:, None] * (b[kk] - a[kk])
-    gu, gv = np.meshgrid(lo[0] + (np.arange(W) + 0.5) * px, lo[1] + (np.arange(H) + 0.5) * px)
-    G = np.c_[gu.ravel(), gv.ravel()]
+    pix = np.arange(H * W) if mask is None else np.flatnonzero(mask.ravel())
+    G = np.c_[lo[0] + (pix % W + 0.5) * px, lo[1] + (pix // W + 0.5) * px]
+    ins = inside.ravel()[pix]
     tree = cKDTree(Q)
     dist, j = tree.query(G, workers=1)
     lab = seg_part[kk[j]]
     if seg_normal is not None:  # near the slice: the nearest segment that has the pixel on its inner side (where
-        near = np.flatnonzero((dist < 8 * px) & inside.ravel())  # two parts nearly touch, a pixel inside one lies
+        near = np.flatnonzero((dist < 8 * px) & ins)  # two parts nearly touch, a pixel inside one lies
         if len(near):  # within a pixel of the other's outline, on its outer side)
             _, jj = tree.query(G[near], k=24, workers=1)
             inner = np.einsum("nkc,nkc->nk", G[near][:, None, :] - Q[jj], seg_normal[kk[jj]]) <= 0
             first = np.where(inner.any(1), np.argmax(inner, 1), 0)
             lab[near] = seg_part[kk[jj[np.arange(len(near)), first]]]
-    dist = np.minimum(dist.reshape(H, W), 4 * px)
-    lab = lab.reshape(H, W)
-    f = np.where(inside & (lab == part), dist, -dist)
+    dist = np.minimum(dist, clip)
+    f = np.full(H * W, np.nan)
+    f[pix] = np.where(ins & (lab == part), dist, -dist)
+    return f.reshape(H, W)
+
+
+def field_loops(f: np.ndarray, lo: np.ndarray, px: float) -> list[np.ndarray]:
+    """Closed sub-pixel zero contours (lists of (M, 2) uv arrays) of the field f (positive inside)."""
+    from skimage.measure import find_contours
+
+    f = f.copy()
     f[0, :] = f[-1, :] = f[:, 0] = f[:, -1] = -px  # closed contours only
     loops = []
     for c in find_contours(f, 0.0):
         if len(c) < 8 or np.abs(c[0] - c[-1]).max() > 1e-9:
             continue
-        uv = np.c_[lo[0] + (c[:-1, 1] + 0.5) * px, lo[1] + (c[:-1, 0] + 0.5) * px]
-        loops.append(uv)
-    return loops, f
+        loops.append(np.c_[lo[0] + (c[:-1, 1] + 0.5) * px, lo[1] + (c[:-1, 0] + 0.5) * px])
+    return loops
+
+
+def part_contours(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray, hi: np.ndarray, px: float,
+                  seg_normal: np.ndarray | None = None):
+    """Closed sub-pixel contours of ``part_field`` (clipped at 4 px), and the field."""
+    f = part_field(seg2, seg_part, part, lo, hi, px, seg_normal)
+    return field_loops(f, lo, px), f
 
 
 def _signed_area(P: np.ndarray) -> float:
@@ -213,6 +231,66 @@ def nest_loops(loops: list[np.ndarray], min_area: float):
             out.append((loops[i], [loops[j] for j in range(len(loops)) if parent[j] == i and depth[j] % 2 == 1
                                    and areas[j] >= MIN_HOLE * areas[i]]))
     return out
+
+
+# ------------------------------------------------------------------------------------ profile from many heights
+
+
+# the profile is the median over this many slices, spread evenly between these shares of the part's height (away
+# from cap fillets and chamfers). A prism's side is the same curve at every height, so the median over heights is
+# a denoised profile: on the bridge's TSDF gears the mid-height contour lies 0.22-0.30 mm (median) from the CAD
+# profile, the 11-slice median 0.14-0.20 mm (TSDF errors are correlated over height: adjacent slices 0.5-0.8, the
+# farthest 0.35-0.5, so not the sqrt(11) of independent slices)
+PROFILE_SLICES = 11
+PROFILE_SPAN = (0.15, 0.85)
+DENOISE_BAND = 3.0  # the median field is exact where it lies within this many tolerances of every slice's outline
+
+
+def _slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px):
+    """The whole mesh's slice at height h in the frame (x, y): segments (S, 2, 2) in the window's rows (parity
+    needs every crossing of a row), their triangles' part labels and outward in-plane normals."""
+    seg, tri = slice_segments(V, F, d, h)
+    seg2 = np.stack([seg @ x, seg @ y], -1)
+    near = (seg2[:, :, 1].max(1) >= lo[1] - 8 * px) & (seg2[:, :, 1].min(1) <= hi[1] + 8 * px)
+    n2 = np.stack([N[tri] @ x, N[tri] @ y], -1)
+    n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-300)
+    return seg2[near], face_label[tri][near], n2[near]
+
+
+def slice_field(V, F, N, d, x, y, h, face_label, lab, lo, hi, px, clip=None, mask=None):
+    """part_field of the whole mesh's slice at height h (touching parts: each pixel labelled by its nearest
+    segment with it on its inner side)."""
+    seg2, sp, n2 = _slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px)
+    return part_field(seg2, sp, lab, lo, hi, px, n2, clip=clip, mask=mask)
+
+
+def median_field(V, F, N, d, x, y, heights, face_label, lab, lo, hi, px, band, f0):
+    """The median over ``heights`` of the slices' signed distance fields (clipped at +-band), computed within band
+    of any slice's outline (f0, the mid-height slice's field clipped at band, fills the rest), and the noise left
+    in it: half the median |difference| of the lower and the upper half's median fields on its zero contour
+    (pixels within one of it)."""
+    from scipy.ndimage import distance_transform_edt
+
+    sl = [_slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px) for h in heights]
+    hit = np.zeros(f0.shape, bool)
+    for seg2, sp, _ in sl:  # pixels the slices' outlines of this part pass through, then within band of them
+        a, b = seg2[sp == lab, 0], seg2[sp == lab, 1]
+        m = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.5 * px))).astype(np.int64)
+        kk = np.repeat(np.arange(len(a)), m + 1)
+        tt = (np.arange((m + 1).sum()) - np.repeat(np.cumsum(m + 1) - (m + 1), m + 1)) / np.repeat(m, m + 1)
+        Q = a[kk] + tt[:, None] * (b[kk] - a[kk])
+        ij = np.floor((Q - lo) / px).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < f0.shape[1]) & (ij[:, 1] >= 0) & (ij[:, 1] < f0.shape[0])
+        hit[ij[ok, 1], ij[ok, 0]] = True
+    mask = (np.abs(f0) < band) | (distance_transform_edt(~hit) * px < band + px)
+    fs = np.empty((len(heights),) + f0.shape, np.float32)
+    for i, (seg2, sp, n2) in enumerate(sl):
+        fs[i] = np.where(mask, part_field(seg2, sp, lab, lo, hi, px, n2, clip=band, mask=mask), f0)
+    fm = np.median(fs, 0).astype(float)
+    h2 = len(heights) // 2
+    on = np.abs(fm) < px
+    noise = 0.5 * float(np.median(np.abs(np.median(fs[:h2], 0) - np.median(fs[-h2:], 0))[on])) if on.any() and h2 else math.nan
+    return fm, noise
 
 
 # ------------------------------------------------------------------------------------ loop segmentation
@@ -399,7 +477,7 @@ def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span
             if r["kind"] == "arc":
                 Q = Pc[r["idx"][0]:r["idx"][1] + 1]
                 r["span"] = _arc_span(Q, r["params"][0])
-                if r["span"] >= min_span:
+                if r["span"] >= min_span :
                     r["anchored"] = "span"
                     if r["span"] >= np.deg2rad(ANCHOR_SPAN_DEG):
                         centres.append(r["params"][0])
@@ -687,7 +765,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="1", requires=("build123d",))
+@node("reverse.prisms", version="2", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,
@@ -707,7 +785,8 @@ def prisms(
     otherwise they are only reported.
 
     info: method "prisms", parts [{part, name, prism, why (not a prism), axis, heights, loops, edges (by
-    kind), surface_types, is_valid, closed, volume, area}], n_parts, n_prisms, is_solid (every part a valid
+    kind), surface_types, is_valid, closed, volume, area, profile_noise (half the median gap between the lower and
+    the upper slices' median profiles)}], n_parts, n_prisms, is_solid (every part a valid
     closed solid), is_valid, n_faces, surface_types, free_edges, area, pixel, tolerance.
     """
     V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
@@ -759,14 +838,20 @@ def prisms(
         P2 = seg2[mine].reshape(-1, 2)
         lo, hi = P2.min(0) - 6 * px, P2.max(0) + 6 * px
         pxp = max(px, float((hi - lo).max()) / MAX_PIXELS)
-        near = (seg2[:, :, 1].max(1) >= lo[1] - 8 * pxp) & (seg2[:, :, 1].min(1) <= hi[1] + 8 * pxp)  # rows: parity needs all crossings
-        n2 = np.stack([N[tri] @ x, N[tri] @ y], -1)  # outward in-plane normal of each segment
-        n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-300)
-        loops, field = part_contours(seg2[near], face_label[tri][near], lab, lo, hi, pxp, n2[near])
+        dband = max(4 * pxp, DENOISE_BAND * tol)
+        f_mid = slice_field(V, F, N, d, x, y, hm, face_label, lab, lo, hi, pxp, clip=dband)
+        field = np.clip(f_mid, -4 * pxp, 4 * pxp)
+        loops = field_loops(field, lo, pxp)
         nested = nest_loops(loops, min_area=(10 * pxp) ** 2)
         if not nested:
             info["why"] = "no closed profile loop at mid-height"
             continue
+        noise = math.nan
+        if PROFILE_SLICES > 1:  # the profile: the median field over slices at several heights (denoised)
+            hs = hb + (ht - hb) * np.linspace(*PROFILE_SPAN, PROFILE_SLICES)
+            fmed, noise = median_field(V, F, N, d, x, y, hs, face_label, lab, lo, hi, pxp, dband, f_mid)
+            nested = nest_loops(field_loops(fmed, lo, pxp), min_area=(10 * pxp) ** 2) or nested
+            info["profile_noise"] = round(noise, 5)
         # a prism's surface is its side (on the profile, between the caps) and its caps (at the two heights,
         # inside the profile): the share of the part's area that is either
         allp = np.concatenate([L for o_, hs in nested for L in [o_, *hs]])

@@ -108,3 +108,23 @@ def test_gmsh_reads_the_prisms_step(tmp_path):
     assert g["volumes"] == 2 and g["surfaces"] == b.info["n_faces"], (g, b.info["n_faces"])
     r_tip = gears.pitch_radius(12, 2.0) + 2.0
     np.testing.assert_allclose(g["bbox"], [-r_tip, -r_tip, -2, 45, r_tip, 5], atol=0.05)  # the box is centred
+
+
+def test_profile_is_the_median_over_heights():
+    """A 20 x 10 x 5 box whose side has a 0.8 mm dent in a thin band at mid-height only (an extraction defect
+    that the mid-height slice alone would put through the whole extrusion): the profile is the median over
+    slices at 11 heights, so the solid is the box again, six planes, within 0.3 % of its volume."""
+    import trimesh
+
+    tm = trimesh.creation.box((20, 10, 5))
+    for _ in range(4):
+        tm = tm.subdivide()
+    V = np.array(tm.vertices)
+    dent = (V[:, 0] > 9.99) & (np.abs(V[:, 2]) < 0.2) & (np.abs(V[:, 1]) < 3)
+    assert dent.sum() >= 5
+    V[dent, 0] -= 0.8
+    b = prisms(Mesh(V, tm.faces), pixel=PIXEL)
+    p, = b.info["parts"]
+    assert p["built"] and p["is_valid"] and p["closed"]
+    assert p["surface_types"] == {"plane": 6}, p["surface_types"]
+    assert p["volume"] == pytest.approx(1000.0, rel=0.003)
