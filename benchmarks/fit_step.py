@@ -347,7 +347,8 @@ def main(argv=None) -> int:
 
     scene = (f"the demo's gearbox mesh (`cad.tessellate` default tolerance), {len(init)} Gaussians, + "
              f"{MESH_ATTRACTION} × the mean distance of the means to it (`fit.attraction`, as graphs/bridge.yaml's "
-             "`fitted`)" if mesh is not None else f"{len(init)} Gaussians (seed initialisation)")
+             "`fitted`; today's `MeshDistance` in every path, queried inside the loss except in today's)" if mesh is not None
+             else f"{len(init)} Gaussians (seed initialisation)")
     L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''}"
          f"{' --mesh-attraction' if args.mesh_attraction else ''})", "",
          f"Gearbox (`planetary_gearbox`), {scene}, {P['size']}², {P['views']} "
