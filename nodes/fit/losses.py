@@ -125,8 +125,9 @@ def _blur_band(x: torch.Tensor) -> torch.Tensor:
 
     Issue 19: each axis is cut into blocks of BLUR_BLOCK outputs, and a block multiplies only the rows of the band
     matrix it reaches (the block ± the 5-tap radius): at 128² that is 42 of 128, so ~3x fewer multiply-adds, and
-    the blur of the fit's loss ran 1.9x faster. The products left out are exact zeros of the band, and the bytes
-    are those of the whole-matrix GEMM (tests/nodes/fit/test_fit_losses.py)."""
+    the blur of the fit's loss ran 1.9x faster. The products left out are exact zeros of the band; at 48²-128² the
+    loss and gradient are the whole-matrix GEMM's bytes, at some other sizes (256², 45×70) the gradient's last
+    digits differ (BLAS sums a shorter row in another order)."""
     H, K, W = x.shape
     m_w, m_h = _band(W, x.dtype), _band(H, x.dtype)
     flat = x.reshape(H * K, W)
