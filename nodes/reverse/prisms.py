@@ -12,7 +12,8 @@ Per part (the mesh's part ids; connected components when it has one part):
    fields: a prism's side is the same curve at every height, so the median is a denoised profile (an
    extracted surface's scatter and local defects differ between heights): outer loops and holes.
 3. **Segmentation.** Each loop is cut into straight lines, circular arcs and free-form runs by region growing
-   along the loop (max fit error ``tolerance``). A fit error alone cannot tell an involute flank from an arc
+   along the loop (max fit error ``tolerance``; and a line's or an arc's RMS residual at most the denoised
+   profile's own noise, so a run that is neither within the noise is free-form). A fit error alone cannot tell an involute flank from an arc
    (a 20°-involute gear flank of module 2 lies within 0.024 mm of its best circle), so an arc is kept only
    when it is *anchored*: it spans at least ``min_arc_span_deg``, or it fits (within the tolerance) a circle
    about the centre of an anchored arc of the same part (tip and root arcs about a bore). Unanchored arcs
@@ -317,7 +318,11 @@ def fit_line(Q: np.ndarray, rms: bool = False):
     _, _, vt = np.linalg.svd(Q - o, full_matrices=False)
     t = vt[0]
     res = np.abs((Q - o) @ np.array([-t[1], t[0]]))
-    return ((o, t), _err(res)) + ((float(np.sqrt(np.mean(res ** 2))),) if rms else ())
+    e = _err(res)
+    if not rms:
+        return (o, t), e
+    # rms: (RMS, RMS of the residuals up to the fit error's quantile: a few corner points do not count)
+    return (o, t), e, float(np.sqrt(np.mean(res ** 2))), float(np.sqrt(np.mean(res[res <= e] ** 2)))
 
 
 def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
@@ -349,21 +354,31 @@ def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
 # a run that fits both a line and an arc within the tolerance is an arc when the line's RMS exceeds the arc's by
 # this factor (involute flanks: sagitta 0.1-0.2 mm over 3-5 mm, within the tolerance of their chord)
 LINE_RMS_RATIO = 1.25
+# a line must explain its points to within the denoised profile's own noise: its RMS residual (up to the fit
+# error's quantile) at most this many
+# times the profile noise (``median_field``; floor LINE_RMS_FLOOR pixels). Within the fit tolerance alone a
+# bowed run (an involute flank: sagitta 0.1-0.2 mm over 3-5 mm on the bridge's gears) passes as a line
+LINE_RMS_NOISE = 1.0
+LINE_RMS_FLOOR = 0.5
 
 
-def _fit_run(Q: np.ndarray, tol: float, rmax: float):
-    """('line'|'arc', params, error) of the simplest fit within tol, or None."""
+def _fit_run(Q: np.ndarray, tol: float, rmax: float, line_rms: float = math.inf):
+    """('line'|'arc', params, error) of the simplest fit within tol (and, RMS up to the error's quantile, within
+    line_rms), or None."""
     if len(Q) < 3:
         return None
-    lp, le, lr = fit_line(Q, rms=True)
+    lp, le, lr, lt = fit_line(Q, rms=True)
     cp, ce = fit_circle(Q)
     arc_ok = cp is not None and ce <= tol and cp[1] <= rmax
+    if arc_ok:
+        cres = np.abs(np.linalg.norm(Q - cp[0], axis=1) - cp[1])
+        cr = float(np.sqrt(np.mean(cres ** 2)))
+        arc_ok = float(np.sqrt(np.mean(cres[cres <= ce] ** 2))) <= line_rms
     if arc_ok and le <= tol:
-        cr = float(np.sqrt(np.mean((np.linalg.norm(Q - cp[0], axis=1) - cp[1]) ** 2)))
         if lr > LINE_RMS_RATIO * cr:
             return ("arc", cp, ce)
     # the line unless the arc fits clearly better (a gently curved run within tol of its chord is no line)
-    if le <= tol and not (arc_ok and le > 2 * ce + 0.25 * tol):
+    if le <= tol and not (arc_ok and le > 2 * ce + 0.25 * tol) and lt <= line_rms:
         return ("line", lp, le)
     if arc_ok:
         return ("arc", cp, ce)
@@ -373,14 +388,14 @@ def _fit_run(Q: np.ndarray, tol: float, rmax: float):
 CORNER_DEG = 30.0  # a loop point turning more than this (over ±3 tolerances of arc length) is a corner
 
 
-def _grow(Pc: np.ndarray, i: int, end: int, min_pts: int, tol: float, rmax: float) -> int | None:
+def _grow(Pc: np.ndarray, i: int, end: int, min_pts: int, tol: float, rmax: float, line_rms: float = math.inf) -> int | None:
     """The largest j <= end such that Pc[i..j] fits a line or an arc within tol (None: not min_pts)."""
-    if i + min_pts > end or _fit_run(Pc[i:i + min_pts + 1], tol, rmax) is None:
+    if i + min_pts > end or _fit_run(Pc[i:i + min_pts + 1], tol, rmax, line_rms) is None:
         return None
     lo, hi, g = i + min_pts, None, min_pts
     while True:
         j = min(i + 2 * g, end)
-        if _fit_run(Pc[i:j + 1], tol, rmax) is None:
+        if _fit_run(Pc[i:j + 1], tol, rmax, line_rms) is None:
             hi = j
             break
         lo = j
@@ -390,7 +405,7 @@ def _grow(Pc: np.ndarray, i: int, end: int, min_pts: int, tol: float, rmax: floa
     if hi is not None:
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            if _fit_run(Pc[i:mid + 1], tol, rmax) is None:
+            if _fit_run(Pc[i:mid + 1], tol, rmax, line_rms) is None:
                 hi = mid
             else:
                 lo = mid
@@ -416,7 +431,7 @@ def loop_corners(P: np.ndarray, tol: float, corner_deg: float = CORNER_DEG) -> n
     return idx if len(idx) else np.array([int(np.argmax(turn))])
 
 
-def segment_loop(P: np.ndarray, tol: float, min_len: float, rmax: float):
+def segment_loop(P: np.ndarray, tol: float, min_len: float, rmax: float, line_rms: float = math.inf):
     """Cut a closed loop P (n, 2) at its corners, then each piece into runs of lines, arcs and free points by
     greedy region growing; returns (P rolled to start at a corner, runs [{kind: line|arc|free, idx: (i0, i1)
     into the closed loop (index n = 0), params}])."""
@@ -431,7 +446,7 @@ def segment_loop(P: np.ndarray, tol: float, min_len: float, rmax: float):
     for a, end in zip(cuts[:-1], cuts[1:]):
         i, free_from = a, None
         while i < end:
-            best = _grow(Pc, i, end, min_pts, tol, rmax)
+            best = _grow(Pc, i, end, min_pts, tol, rmax, line_rms)
             if best is None:
                 if free_from is None:
                     free_from = i
@@ -440,7 +455,7 @@ def segment_loop(P: np.ndarray, tol: float, min_len: float, rmax: float):
             if free_from is not None:
                 runs.append({"kind": "free", "idx": (free_from, i)})
                 free_from = None
-            kind, prm, err = _fit_run(Pc[i:best + 1], tol, rmax)
+            kind, prm, err = _fit_run(Pc[i:best + 1], tol, rmax, line_rms)
             runs.append({"kind": kind, "idx": (i, best), "params": prm, "err": err})
             i = best
         if free_from is not None:
@@ -765,7 +780,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="2", requires=("build123d",))
+@node("reverse.prisms", version="3", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,
@@ -852,6 +867,7 @@ def prisms(
             fmed, noise = median_field(V, F, N, d, x, y, hs, face_label, lab, lo, hi, pxp, dband, f_mid)
             nested = nest_loops(field_loops(fmed, lo, pxp), min_area=(10 * pxp) ** 2) or nested
             info["profile_noise"] = round(noise, 5)
+        line_rms = max(LINE_RMS_NOISE * noise, LINE_RMS_FLOOR * pxp) if np.isfinite(noise) else math.inf
         # a prism's surface is its side (on the profile, between the caps) and its caps (at the two heights,
         # inside the profile): the share of the part's area that is either
         allp = np.concatenate([L for o_, hs in nested for L in [o_, *hs]])
@@ -878,7 +894,7 @@ def prisms(
         failures = []
         for factor in TOL_RETRIES:  # a noisy profile can give self-touching wires: retry coarser
             t_ = ftol * factor
-            segd = [[segment_loop(L, t_, 4 * t_, 50 * diag) for L in [outer, *holes]] for outer, holes in nested]
+            segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms) for L in [outer, *holes]] for outer, holes in nested]
             anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg))
             edges: dict[str, int] = {}
             solids = []
