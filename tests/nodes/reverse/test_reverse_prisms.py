@@ -128,3 +128,19 @@ def test_profile_is_the_median_over_heights():
     assert p["built"] and p["is_valid"] and p["closed"]
     assert p["surface_types"] == {"plane": 6}, p["surface_types"]
     assert p["volume"] == pytest.approx(1000.0, rel=0.003)
+
+
+
+def test_a_run_that_is_neither_line_nor_arc_within_the_noise_is_free_form():
+    """A 4 mm run with a reproducible S-shaped wiggle (0.1 mm amplitude) plus 0.01 mm noise: within a 0.3 mm fit
+    tolerance (one TSDF slice's scatter) it passes as a line; against the denoised profile's noise (line_rms
+    0.03) it is neither a line nor an arc (None: free-form), while a straight run with that noise is a line."""
+    from splatbridge.nodes.reverse.prisms import _fit_run
+
+    rng = np.random.default_rng(5)
+    x = np.linspace(0, 4, 80)
+    wiggle = np.c_[x, 0.1 * np.sin(2 * np.pi * x / 4) + rng.normal(0, 0.01, len(x))]
+    straight = np.c_[x, rng.normal(0, 0.01, len(x))]
+    assert _fit_run(wiggle, 0.3, 1e3)[0] == "line"  # the tolerance alone
+    assert _fit_run(wiggle, 0.3, 1e3, line_rms=0.03) is None
+    assert _fit_run(straight, 0.3, 1e3, line_rms=0.03)[0] == "line"
