@@ -409,16 +409,28 @@ def _cpu_all() -> float:
     return a.ru_utime + a.ru_stime + c.ru_utime + c.ru_stime
 
 
-def bridge_mesh(cache_dir: str):
-    """The bridge graph's ``repaired`` mesh and its CAD tessellation ``mesh``, run with this cache (cold: minutes)."""
+def bridge_mesh(cache_dir: str, options: dict | None = None):
+    """The bridge graph's ``repaired`` mesh and its CAD tessellation ``mesh``, run with this cache (cold: minutes);
+    ``options``: the planetary_gearbox template's options instead of its defaults (a copy of the graph)."""
+    import tempfile
+
     from splatbridge.cache import Cache
     from splatbridge.graph import load_graph
     from splatbridge.manifest import registry
     from splatbridge.runner import run_graph
 
-    g = load_graph(Path(__file__).resolve().parents[1] / "graphs" / "bridge.yaml", {"outputs": ["repaired", "mesh"]},
-                   registry=registry())
-    res = run_graph(g, cache=Cache(cache_dir), workers=1)
+    path = Path(__file__).resolve().parents[1] / "graphs" / "bridge.yaml"
+    with tempfile.TemporaryDirectory() as tmp:
+        if options:
+            text = path.read_text()
+            old = "params: {template: planetary_gearbox}"
+            if old not in text:
+                raise SystemExit(f"{path}: no '{old}' to give the template options to")
+            opts = ", ".join(f"{k}: {v}" for k, v in options.items())
+            path = Path(tmp) / "bridge.yaml"
+            path.write_text(text.replace(old, f"params: {{template: planetary_gearbox, options: {{{opts}}}}}"))
+        g = load_graph(path, {"outputs": ["repaired", "mesh"]}, registry=registry())
+        res = run_graph(g, cache=Cache(cache_dir), workers=1)
     return res.artifact("repaired"), res.artifact("mesh")
 
 
@@ -461,6 +473,10 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
     if bridge_cache:
         rep, ref_b = bridge_mesh(bridge_cache)
         cases.append(("gearbox, bridge TSDF mesh (dev)", rep, ref_b))
+        # held out: the whole bridge (fit, TSDF, repair) on the held-out gearbox's parameters
+        opts = dict(PRISM_HELDOUT)["planetary_gearbox"]
+        rep, ref_b = bridge_mesh(bridge_cache, opts)
+        cases.append(("gearbox " + ",".join(f"{k}={v}" for k, v in opts.items()) + ", bridge TSDF mesh (held out)", rep, ref_b))
     for name, opts in PRISM_HELDOUT:
         m = tessellate(build_template(name, **opts))
         tag = name + ("" if not opts else " " + ",".join(f"{k}={v}" for k, v in opts.items()))
@@ -586,7 +602,8 @@ def main(argv=None) -> int:
                          "--bridge-cache) and on the held-out PRISM_HELDOUT templates: coverage, type accuracy, "
                          "validity, per-part table, CPU (issue 17 item 4)")
     ap.add_argument("--bridge-cache", default=None,
-                    help="--gearbox: run graphs/bridge.yaml up to its repaired mesh with this cache dir (cold: minutes)")
+                    help="--gearbox: run graphs/bridge.yaml up to its repaired mesh with this cache dir, for the demo's "
+                         "gearbox and for the held-out one (PRISM_HELDOUT's planetary_gearbox options; cold: minutes each)")
     ap.add_argument("--gearbox-brep", action="store_true",
                     help="the gearbox's CAD tessellation through primitives + reverse.brep (cells, then the fallback): "
                          "the general path, for comparison")

@@ -302,6 +302,7 @@ def median_field(V, F, N, d, x, y, heights, face_label, lab, lo, hi, px, band, f
 ERR_QUANTILE = 0.9
 # each part is built at these multiples of its fit tolerance until BRepCheck accepts the solid
 TOL_RETRIES = (1.0, 1.5, 2.5)
+MAX_VOLUME_OFF = 0.03  # ... and until its volume is within this share of the profile's area times the height
 
 
 def _err(res: np.ndarray) -> float:
@@ -894,7 +895,7 @@ def prisms(
         failures = []
         for factor in TOL_RETRIES:  # a noisy profile can give self-touching wires: retry coarser
             t_ = ftol * factor
-            segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms) for L in [outer, *holes]] for outer, holes in nested]
+            segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms * factor) for L in [outer, *holes]] for outer, holes in nested]
             anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg))
             edges: dict[str, int] = {}
             solids = []
@@ -908,9 +909,15 @@ def prisms(
                 failures.append(f"tolerance x{factor:g}: {exc}")
                 continue
             reps = [shape_report(s_) for s_ in solids]
-            if all(r["is_valid"] for r in reps) or factor == TOL_RETRIES[-1]:
+            # the solid is the extrusion of the profile: its volume is the loops' area times the height (a wire
+            # that cuts across itself can give a valid solid of another shape)
+            want = [(abs(_signed_area(grp[0][0])) - sum(abs(_signed_area(h[0])) for h in grp[1:])) * (ht - hb) for grp in segd]
+            off = max(abs(r["volume"] / max(w, 1e-300) - 1) for r, w in zip(reps, want))
+            ok = all(r["is_valid"] for r in reps) and off <= MAX_VOLUME_OFF
+            if ok or factor == TOL_RETRIES[-1]:
                 break
-            failures.append(f"tolerance x{factor:g}: BRepCheck invalid")
+            failures.append(f"tolerance x{factor:g}: " + ("BRepCheck invalid" if not all(r["is_valid"] for r in reps) else
+                                                          f"volume {100 * off:.1f} % off the profile's"))
         else:
             info.update(built=False, why="building the extrusion failed: " + "; ".join(failures))
             continue
