@@ -195,13 +195,15 @@ def _demo_inputs(iterations: int | None):
 
 
 def _demo_path(path: str):
-    """Switch this wave's two step changes off ("before": the wave-6 step, the same bytes) or on ("today")."""
+    """Switch this wave's step changes off ("before": the wave-6 step) or on ("today"): the blocked blurs and the
+    prefetch keep the bytes, the tracked attraction query moves their last digits (float32 rounding of q)."""
     from splatbridge.nodes.fit import attraction, losses
 
     if not hasattr(losses, "_BLOCK_DEFAULT"):
         losses._BLOCK_DEFAULT = losses.BLUR_BLOCK
     losses.BLUR_BLOCK = losses._BLOCK_DEFAULT if path == "today" else 0
     attraction.PREFETCH = path == "today"
+    attraction.TRACK = path == "today"
 
 
 def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int) -> int:
@@ -227,18 +229,21 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
                   f"{runs[k][-1][2]:.2f} dB", flush=True)
             g = res.gaussians
             outs.setdefault(k, np.concatenate([g.means.ravel(), g.log_scales.ravel(), g.quats.ravel(),
-                                               g.logit_opacities.ravel(), g.sh.ravel()]).tobytes())
+                                               g.logit_opacities.ravel(), g.sh.ravel()]))
     _demo_path("today")
     load1 = os.getloadavg()[0]
-    same = outs["before"] == outs["today"]
+    same = outs["before"].tobytes() == outs["today"].tobytes()
+    diff = (float(np.abs(outs["before"] - outs["today"]).max()) if outs["before"].shape == outs["today"].shape
+            else None)  # densification may end on other counts once the last digits move
     it = cfg.iterations
     lines = [f"### The demo's fit, the wave-6 step vs today's (benchmarks/fit.py --demo)", "",
              f"graphs/bridge.yaml's `fitted` node: its inputs built by its upstream ops with the graph's params, then "
              f"`fit_gaussians` with its params ({', '.join(f'{k}: {v}' for k, v in params.items())}): "
              f"{len(init)} initial Gaussians, {len(cams)} views at {cams.width}², {it} steps; {threads} compositing "
              f"threads, torch 1 thread. **before** = today's code with the loss's blurs as one whole-matrix GEMM "
-             f"per axis and the attraction query inside the loss (the wave-6 step); **today** = blocked band GEMMs "
-             f"and the query prefetched beside the render. {rounds} rounds, alternated (AB BA "
+             f"per axis and the attraction query inside the loss, a bounded BVH search per point (the wave-6 step); "
+             f"**today** = blocked band GEMMs, the query prefetched beside the render, and tracked faces "
+             f"(`attraction.TRACK`: a BVH query only where a point's clearance no longer certifies its face). {rounds} rounds, alternated (AB BA "
              f"...) in one process. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores (shared "
              "machine: wall times are inflated; compare the paths, and the CPU).", "",
              "| path | fit wall (s), median | fit wall, least disturbed (s) | CPU (s), median | held-out PSNR (dB) |",
@@ -249,7 +254,9 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
         lines.append(f"| {k} | {med[k][0]:.1f} | {low[k][0]:.1f} | {med[k][1]:.1f} | {med[k][2]:.2f} |")
     lines += [f"| **ratio before / today** | **{med['before'][0] / med['today'][0]:.2f}×** | "
               f"{low['before'][0] / low['today'][0]:.2f}× | {med['before'][1] / med['today'][1]:.2f}× | |", "",
-              f"Same bytes (means, scales, rotations, opacities, SH of the fitted Gaussians): **{'yes' if same else 'NO'}**. "
+              f"Same bytes (means, scales, rotations, opacities, SH of the fitted Gaussians): {'yes' if same else 'no'}"
+              f"{'' if same else (f', max |difference| {diff:.2e}' if diff is not None else ', other Gaussian counts')} "
+              "(the tracked query's closest points differ from the BVH's in float32 rounding). "
               f"Target: the demo's {it} fit steps <= 30 s: {'met' if med['today'][0] <= 30 else 'not met'} in this "
               f"run ({med['today'][0]:.1f} s wall, {med['today'][1]:.1f} s CPU).", ""]
     text = "\n".join(lines)

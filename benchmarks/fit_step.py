@@ -12,7 +12,8 @@ with absgrad, the 3DGS loss, backward, Adam; torch 1 thread). Legacy = ``nodes/r
 ``losses._photometric_autograd``, and torch's per-op Adam); today = the trainer's (``losses.photometric_loss``'s
 closed-form gradient, fused Adam). "before" = today's code with this wave's two step changes switched off (the loss's blurs as one whole-matrix
 GEMM per axis, ``losses.BLUR_BLOCK = 0``; the mesh-attraction query inside the loss instead of prefetched
-beside the render, ``attraction.PREFETCH``): both give the same bytes, so it is the wave-6 step.
+beside the render, ``attraction.PREFETCH``; the wave-6 bounded BVH search per point instead of tracked faces,
+``attraction.TRACK``): it is the wave-6 step (the first two keep the bytes, the third moves float32 rounding of q).
 All paths run interleaved on the same Gaussians and views. Reported per path: median wall ms of
 forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
 2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
@@ -97,6 +98,7 @@ def _runner(init, cams, gt, rast, path: str, mesh=None):
         v = state["i"] % len(images)
         state["i"] += 1
         losses.BLUR_BLOCK = BLOCK if path == "today" else 0
+        attraction.TRACK = path == "today"
         c0 = time.process_time()
         t0 = time.perf_counter()
         p = model.params
@@ -347,7 +349,8 @@ def main(argv=None) -> int:
 
     scene = (f"the demo's gearbox mesh (`cad.tessellate` default tolerance), {len(init)} Gaussians, + "
              f"{MESH_ATTRACTION} × the mean distance of the means to it (`fit.attraction`, as graphs/bridge.yaml's "
-             "`fitted`; today's `MeshDistance` in every path, queried inside the loss except in today's)" if mesh is not None
+             "`fitted`; legacy and before: the wave-6 bounded BVH search per point, queried inside the loss; today: "
+             "tracked faces (`attraction.TRACK`), prefetched)" if mesh is not None
              else f"{len(init)} Gaussians (seed initialisation)")
     L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''}"
          f"{' --mesh-attraction' if args.mesh_attraction else ''})", "",
@@ -356,9 +359,9 @@ def main(argv=None) -> int:
          f"{args.threads} compositing threads, torch 1 intra-op thread (as in the fit). Paths: **legacy** = "
          f"`nodes/render` at {legacy_raster.LEGACY_COMMIT} (benchmarks/support/legacy_raster.py) with the autograd "
          "loss and torch's per-op Adam; **before** = today's code with this wave's step changes off (photometric "
-         "loss's blurs as one whole-matrix GEMM per axis; attraction query inside the loss), i.e. the wave-6 "
-         "step, the same bytes; **today** = blocked band GEMMs (`losses.BLUR_BLOCK`) and the attraction query "
-         f"prefetched beside the render. {P['reps']} steps per path, interleaved (ABC CBA ...) after {P['warm']} "
+         "loss's blurs as one whole-matrix GEMM per axis; attraction query inside the loss, a bounded BVH search "
+         "per point), i.e. the wave-6 step; **today** = blocked band GEMMs (`losses.BLUR_BLOCK`) and the attraction "
+         "query prefetched beside the render, answered from tracked faces (`attraction.TRACK`). {P['reps']} steps per path, interleaved (ABC CBA ...) after {P['warm']} "
          f"warm-up steps. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: other engineers "
          "share the machine, so wall times are inflated; compare paths within this table (same process, "
          "interleaved), the CPU times and the idle estimate.", "",

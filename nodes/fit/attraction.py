@@ -6,12 +6,18 @@ closest point q_i comes back as a constant, so torch's gradient of ``||m_i - q_i
 direction (m_i - q_i) / d_i, the gradient of the true distance field (envelope theorem: moving q along
 the surface does not change d to first order).
 
-Cost: the query ran once per step for every mean (20k on the gearbox's 34k faces: ~39 ms CPU, as much as
-the rest of the step). Two things make it cheap without changing its answer:
-- **A per-point search radius.** Means move little per step, and by the triangle inequality the distance now is
-  at most the last distance plus the distance moved, so that (plus a float32 margin) bounds the BVH search. The
-  BVH prunes every node farther than the best distance so far, so a bound the true distance lies within
-  returns the same face, u and v as an unbounded query; only far fewer nodes are opened.
+Cost: the query ran once per step for every mean (20k on the gearbox's 34k faces: ~30 ms CPU unbounded, ~20 ms
+with a bounded search, as much as the rest of the step). Means move little per step (the demo's fit: ~1e-4 of a
+mm, and under 0.2 % of them change their nearest face in 10 steps), so the query tracks each point's face:
+- **A tracked face with a clearance (issue 19).** When a point is queried by the BVH, it also records the
+  clearance c: its distance to the nearest *other* face (every face within the nearest distance + ``reach`` has
+  its bounding box in a box query around the point; none: c = that radius). At a later step, after moving by δ
+  from that reference position, every other face is at least c − δ away (triangle inequality), so while the
+  distance d to the tracked face satisfies d + margin <= c − δ that face is still the nearest and the answer is
+  its closest point: one point-triangle test instead of a BVH descent. Otherwise the point is queried again
+  (searching only within d of the old face, which bounds the distance) and its face and clearance are
+  refreshed. On the demo's fit ~150 of 20 000 points a step go to the BVH (``asked``). The answer is the nearest face's closest point up to
+  float32 rounding (the plain query's error against trimesh's float64 answer is the same).
 - **Both threads.** The queries are independent: they are cut into the rasteriser's ranges and run on its pool.
 - **Beside the step (issue 19).** The query reads only the means, which do not change between the start of a
   step and its Adam update: ``prefetch`` starts it on a thread of its own when the step begins, as one launch,
@@ -31,7 +37,11 @@ from splatbridge import InputError
 from splatbridge.artifacts import Mesh
 
 _KERNEL = None
+_TRACKED = None
 QUERIES_PER_THREAD = 2000  # below this many points one launch is cheaper than waking a second thread
+TRACK = True  # each point keeps its nearest face while a clearance certifies it (False: the wave-6 query, a BVH
+# search per point bounded by its last distance plus its move; kept for the benchmarks' "before" path)
+CLEARANCE_REACH = 2e-3  # the clearance looks this share of the diagonal past the nearest face
 PREFETCH = True  # the trainer starts each step's query beside the render (False: the query runs inside the loss)
 _BACKGROUND: ThreadPoolExecutor | None = None  # the prefetch thread (one per process, started on first use)
 _BACKGROUND_LOCK = threading.Lock()
@@ -46,8 +56,8 @@ def _background() -> ThreadPoolExecutor:
 
 
 def _kernel():
-    """Build the Warp kernel on first use (importing warp is slow; nodes import this module eagerly)."""
-    global _KERNEL
+    """Build the Warp kernels on first use (importing warp is slow; nodes import this module eagerly)."""
+    global _KERNEL, _TRACKED
     if _KERNEL is None:
         import warp as wp
 
@@ -65,7 +75,111 @@ def _kernel():
                 out_points[i] = p
                 out_face[i] = -1
 
+        @wp.func
+        def on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3) -> wp.vec3:
+            ab = b - a
+            den = wp.dot(ab, ab)
+            t = float(0.0)
+            if den > 0.0:
+                t = wp.clamp(wp.dot(p - a, ab) / den, 0.0, 1.0)
+            return a + t * ab
+
+        @wp.func
+        def on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3) -> wp.vec3:
+            """The closest point of triangle abc to p (Ericson, Real-Time Collision Detection 5.1.5; a
+            degenerate triangle: the closest of its three edges)."""
+            ab = b - a
+            ac = c - a
+            ap = p - a
+            d1 = wp.dot(ab, ap)
+            d2 = wp.dot(ac, ap)
+            if d1 <= 0.0 and d2 <= 0.0:
+                return a
+            bp = p - b
+            d3 = wp.dot(ab, bp)
+            d4 = wp.dot(ac, bp)
+            if d3 >= 0.0 and d4 <= d3:
+                return b
+            vc = d1 * d4 - d3 * d2
+            if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0 and d1 - d3 > 0.0:
+                return a + (d1 / (d1 - d3)) * ab
+            cp = p - c
+            d5 = wp.dot(ab, cp)
+            d6 = wp.dot(ac, cp)
+            if d6 >= 0.0 and d5 <= d6:
+                return c
+            vb = d5 * d2 - d1 * d6
+            if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0 and d2 - d6 > 0.0:
+                return a + (d2 / (d2 - d6)) * ac
+            va = d3 * d6 - d5 * d4
+            if va <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0 and (d4 - d3) + (d5 - d6) > 0.0:
+                return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)
+            s = va + vb + vc
+            if s > 0.0:
+                return a + (vb / s) * ab + (vc / s) * ac
+            q = on_segment(p, a, b)  # degenerate: the nearest of the three edges
+            q2 = on_segment(p, b, c)
+            if wp.length_sq(p - q2) < wp.length_sq(p - q):
+                q = q2
+            q2 = on_segment(p, c, a)
+            if wp.length_sq(p - q2) < wp.length_sq(p - q):
+                q = q2
+            return q
+
+        @wp.func
+        def on_face(p: wp.vec3, verts: wp.array(dtype=wp.vec3), tris: wp.array(dtype=wp.int32), f: int) -> wp.vec3:
+            a = wp.vec3(verts[tris[3 * f]])  # (wp named in the body: its annotations resolve through the closure)
+            return on_triangle(p, a, verts[tris[3 * f + 1]], verts[tris[3 * f + 2]])
+
+        @wp.kernel
+        def tracked_closest(mesh: wp.uint64, verts: wp.array(dtype=wp.vec3), tris: wp.array(dtype=wp.int32),
+                            begin: int, points: wp.array(dtype=wp.vec3), max_dist: float, margin: float,
+                            reach: float, ref: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
+                            clear: wp.array(dtype=float), out_points: wp.array(dtype=wp.vec3),
+                            out_face: wp.array(dtype=wp.int32), asked: wp.array(dtype=wp.int32)):
+            i = begin + wp.tid()
+            p = points[i]
+            f = face[i]
+            bound = max_dist
+            if f >= 0:
+                q = on_face(p, verts, tris, f)
+                d = wp.length(p - q)
+                # every other face was >= clear[i] from ref[i], so >= clear[i] - |p - ref[i]| from p
+                if d + margin <= clear[i] - wp.length(p - ref[i]):
+                    out_points[i] = q
+                    out_face[i] = f
+                    asked[i] = 0
+                    return
+                bound = d + margin  # the last face bounds the distance: a short BVH search
+            asked[i] = 1
+            hit = wp.mesh_query_point_no_sign(mesh, p, bound)
+            if not hit.result:
+                hit = wp.mesh_query_point_no_sign(mesh, p, max_dist)
+            if not hit.result:
+                out_points[i] = p
+                out_face[i] = -1
+                face[i] = -1
+                return
+            g = hit.face
+            q = on_face(p, verts, tris, g)
+            d = wp.length(p - q)
+            # clearance: the distance from p to the nearest other face (every face within r of p has its box
+            # overlapping the query box; none of them: at least r)
+            r = d + reach
+            c = r
+            box = wp.mesh_query_aabb(mesh, p - wp.vec3(r), p + wp.vec3(r))
+            k = int(0)
+            while wp.mesh_query_next(box, k):
+                if k != g:
+                    c = wp.min(c, wp.length(p - on_face(p, verts, tris, k)))
+            ref[i] = p
+            face[i] = g
+            clear[i] = c
+            out_points[i] = q
+            out_face[i] = g
+
         _KERNEL = closest_points
+        _TRACKED = tracked_closest
     return _KERNEL
 
 
@@ -104,8 +218,15 @@ class MeshDistance:
         self.diagonal = float(np.linalg.norm(hi - lo))
         self.max_dist = 1e3 * max(self.diagonal, 1e-6)
         # float32 slack of the bound: distances and moves are rounded to ~1e-7 of the coordinates
-        self._margin = 1e-4 * max(self.diagonal, 1e-6) + 1e-6 * float(np.abs(mesh.vertices).max(initial=0.0))
-        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (points, distances) of the last query
+        scale = float(np.abs(mesh.vertices).max(initial=0.0))
+        self._margin = 1e-4 * max(self.diagonal, 1e-6) + 1e-6 * scale
+        # the tracked query's slack (a distance, a clearance and a move, each within a few float32 ulps of the
+        # coordinates) and how far past the nearest face its clearance looks (faces within reach are listed)
+        self._cert_margin = 1e-6 * max(self.diagonal, 1e-6) + 8e-7 * scale
+        self._reach = CLEARANCE_REACH * max(self.diagonal, 1e-6)
+        self._track = None  # per point: reference position, its nearest face, the clearance there (Warp arrays)
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # TRACK off: (points, distances) of the last query
+        self.asked = 0  # points of the last query that went to the BVH (the rest kept their face)
         self._pending: tuple[tuple, Future] | None = None  # a prefetched query: (key of its means, future)
 
     @staticmethod
@@ -141,11 +262,14 @@ class MeshDistance:
         n = len(pts)
         if n == 0:
             return np.zeros((0, 3), np.float32), np.zeros(0, np.int32)
+        if TRACK:
+            return self._tracked(pts, split)
+        self.asked = n
+        # before the tracked query: each search bounded by the last distance plus the distance moved
         radius = np.full(n, self.max_dist, np.float32)
         if self._last is not None and len(self._last[0]) == n:
             last_pts, last_d = self._last
-            moved = np.linalg.norm(pts - last_pts, axis=1)
-            radius = np.minimum(radius, last_d + moved + self._margin)
+            radius = np.minimum(radius, last_d + np.linalg.norm(pts - last_pts, axis=1) + self._margin)
         q, f = self._query(pts, radius, split)
         miss = f < 0  # a bound can only miss through float error: ask those again without it
         if miss.any() and np.any(radius[miss] < self.max_dist):
@@ -153,6 +277,33 @@ class MeshDistance:
         # a copy: the caller's array may be the live parameter (a torch view), updated in place by the optimiser
         self._last = (pts.copy(), np.linalg.norm(pts - q, axis=1).astype(np.float32))
         return q, f
+
+    def _tracked(self, pts: np.ndarray, split: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Closest points by the tracked query (module docstring): per point, its last nearest face while the
+        clearance certifies it, else a BVH query that refreshes the face and the clearance."""
+        from splatbridge.nodes.render import threads
+
+        wp = self._wp
+        n = len(pts)
+        if self._track is None or self._track[0].shape[0] != n:  # first call, or densified: no face known
+            self._track = (wp.zeros(n, dtype=wp.vec3, device=self.device),
+                           wp.full(n, -1, dtype=wp.int32, device=self.device),
+                           wp.zeros(n, dtype=float, device=self.device))
+        ref, face, clear = self._track
+        p = wp.array(pts, dtype=wp.vec3, device=self.device)  # a copy: the caller's array may be the live means
+        q = wp.empty(n, dtype=wp.vec3, device=self.device)
+        f = wp.empty(n, dtype=wp.int32, device=self.device)
+        asked = wp.empty(n, dtype=wp.int32, device=self.device)
+        _loaded_kernel()
+
+        def run(a: int, b: int) -> None:
+            wp.launch(_TRACKED, dim=b - a, inputs=[self.mesh.id, self._points, self._faces, a, p, self.max_dist,
+                                                   self._cert_margin, self._reach, ref, face, clear],
+                      outputs=[q, f, asked], device=self.device)
+
+        threads.run_ranges(run, threads.split(n, threads.get_threads() if split and n >= QUERIES_PER_THREAD else 1))
+        self.asked = int(asked.numpy().sum())
+        return q.numpy(), f.numpy()
 
     def _query(self, pts: np.ndarray, radius: np.ndarray, split: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """One bounded BVH query per point; ``split``: over the rasteriser's threads (else one launch, for the

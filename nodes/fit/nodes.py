@@ -16,7 +16,7 @@ from .trainer import FitConfig, fit_gaussians
 
 # v3: 8-pixel-run compositing; v4: blocked band blurs in the loss (issue 19; the gradient's last digits differ at
 # some image sizes, the same bytes at 48²-128²)
-@node("fit.gaussians", version="4", params=FitConfig)
+@node("fit.gaussians", version="5", params=FitConfig)
 def fit_to_renders(gaussians: Gaussians, cameras: Cameras, target: RenderSet, mesh: Mesh | None = None,
                    **params) -> Gaussians:
     """Optimise Gaussians to multi-view target renders (L1 + D-SSIM, regularisers, density control).

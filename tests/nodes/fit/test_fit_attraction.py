@@ -72,48 +72,67 @@ def test_attraction_keeps_gaussians_on_the_surface():
     assert p95[0.0] > 3 * p95[5.0], p95
 
 
-def test_bounded_search_of_moving_points_equals_the_unbounded_query(monkeypatch):
-    """Each step bounds the BVH search by last distance + distance moved; the answer must not change. The
-    points take steps of three sizes (tiny, a tenth of the size, jumps across the part) and the bounded answer
-    equals an unbounded query bit for bit, on one and on two threads."""
+def test_tracked_query_of_moving_points_equals_the_unbounded_query(monkeypatch):
+    """Each point keeps its nearest face while its clearance certifies it; the answer must not change. The
+    points take steps of four sizes (tiny, a tenth of the size, jumps across the part) and the tracked answer has
+    the unbounded BVH query's faces and closest points (to float32 rounding), the same bytes on one and on two
+    threads, and trimesh's distances."""
     from splatbridge.nodes.render import threads
 
     mesh = sphere_box_mesh()
+    tm = mesh.to_trimesh()
     rng = np.random.default_rng(4)
-    X = rng.uniform(-1.1, 1.1, (3000, 3)).astype(np.float32)
+    X0 = rng.uniform(-1.1, 1.1, (3000, 3)).astype(np.float32)
+    answers = {}
     for n_threads in (1, 2):
         monkeypatch.setattr(threads, "_N_THREADS", n_threads)
         md = MeshDistance(mesh)
+        X, run, steps = X0, [], np.random.default_rng(5)
         for scale in (1e-3, 0.1, 1.0, 1e-3):
-            X = X + rng.normal(0, scale, X.shape).astype(np.float32)
+            X = X + steps.normal(0, scale, X.shape).astype(np.float32)
             q, f = md.closest(X)
+            run.append((q, f))
             q_ref, f_ref = md._query(X, np.full(len(X), md.max_dist, np.float32))
-            np.testing.assert_array_equal(q, q_ref)
             np.testing.assert_array_equal(f, f_ref)
-            _, d_ref, _ = trimesh.proximity.closest_point(mesh.to_trimesh(), X)
+            np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-6)
+            _, d_ref, _ = trimesh.proximity.closest_point(tm, X)
             np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
-        md.closest(X[:10])  # another point count (densification): an unbounded query, still right
-        np.testing.assert_array_equal(md.closest(X[:10])[0], md._query(X[:10], np.full(10, md.max_dist, np.float32))[0])
+        answers[n_threads] = run
+        q10, f10 = md.closest(X[:10])  # another point count (densification): every point queried, still right
+        assert md.asked == 10
+        np.testing.assert_array_equal(f10, md._query(X[:10], np.full(10, md.max_dist, np.float32))[1])
+    for (q1, f1), (q2, f2) in zip(answers[1], answers[2]):
+        np.testing.assert_array_equal(q1, q2)
+        np.testing.assert_array_equal(f1, f2)
 
 
-def test_points_updated_in_place_keep_their_bound(monkeypatch):
-    """A fit passes the live parameter (a numpy view of the torch means) that Adam then moves in place: the
-    last points must be a copy, or every point would seem not to have moved, its bound would be too small and
-    the query would miss and run again unbounded (right answer, twice the work)."""
+def test_points_near_the_surface_keep_their_face_without_a_bvh_query():
+    """Means on the surface that move a little (a fit step) are answered from their tracked face: few go to the
+    BVH, and the answers are the unbounded BVH query's (near the surface trimesh's own closest_point misses the
+    nearest face of a few points by up to 3e-5, so it is not the reference here). The points are updated in place
+    (the optimiser moves the live means), and a jump across the part sends every moved point back to the BVH."""
     mesh = sphere_box_mesh()
+    tm = mesh.to_trimesh()
+    rng = np.random.default_rng(9)
+    X = (tm.sample(2000, seed=3) + rng.normal(0, 1e-3, (2000, 3))).astype(np.float32)
     md = MeshDistance(mesh)
-    rng = np.random.default_rng(5)
-    X = rng.uniform(-1.1, 1.1, (500, 3)).astype(np.float32)
     md.closest(X)
-    calls = []
-    query = md._query
-    monkeypatch.setattr(md, "_query", lambda p, r, *a: (calls.append(len(p)), query(p, r, *a))[1])
+    assert md.asked == len(X)
     for _ in range(3):
-        X += rng.normal(0, 0.05, X.shape).astype(np.float32)  # in place, as the optimiser does
-        q, _ = md.closest(X)
-        _, d_ref, _ = trimesh.proximity.closest_point(mesh.to_trimesh(), X)
-        np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
-    assert calls == [500, 500, 500]  # one bounded query per call, no unbounded re-query of misses
+        X += rng.normal(0, 1e-4, X.shape).astype(np.float32)  # in place, as the optimiser does
+        q, f = md.closest(X)
+        assert md.asked <= 0.05 * len(X), md.asked
+        _assert_unbounded_answer(md, X, q, f)
+    X[:500] += rng.normal(0, 0.5, (500, 3)).astype(np.float32)
+    q, f = md.closest(X)
+    assert md.asked >= 450, md.asked
+    _assert_unbounded_answer(md, X, q, f)
+
+
+def _assert_unbounded_answer(md, X, q, f):
+    q_ref, f_ref = md._query(X, np.full(len(X), md.max_dist, np.float32))
+    np.testing.assert_array_equal(f, f_ref)
+    np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), np.linalg.norm(X - q_ref, axis=1), rtol=0, atol=1e-6)
 
 
 def test_prefetched_query_is_the_loss_query_run_beside_the_step(monkeypatch):
@@ -127,9 +146,9 @@ def test_prefetched_query_is_the_loss_query_run_beside_the_step(monkeypatch):
     rng = np.random.default_rng(6)
     X = torch.tensor(rng.uniform(-1.1, 1.1, (3000, 3)), dtype=torch.float32, requires_grad=True)
     calls = []
-    query = md._query
-    monkeypatch.setattr(md, "_query", lambda p, r, *a: (calls.append((threading.current_thread().name, *a)),
-                                                        query(p, r, *a))[1])
+    query = md._tracked
+    monkeypatch.setattr(md, "_tracked", lambda p, split: (calls.append((threading.current_thread().name, split)),
+                                                          query(p, split))[1])
     for step in range(4):
         md.prefetch(X)
         if step == 2:  # the optimiser moved the means after the prefetch: its answer is stale
