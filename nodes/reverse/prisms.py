@@ -493,7 +493,7 @@ def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span
             if r["kind"] == "arc":
                 Q = Pc[r["idx"][0]:r["idx"][1] + 1]
                 r["span"] = _arc_span(Q, r["params"][0])
-                if r["span"] >= min_span :
+                if r["span"] >= min_span:
                     r["anchored"] = "span"
                     if r["span"] >= np.deg2rad(ANCHOR_SPAN_DEG):
                         centres.append(r["params"][0])
@@ -791,7 +791,7 @@ def prisms(
     tolerance: Annotated[float | None, Field(gt=0, description="max profile fit error of a line or arc, scene units; None: per part, max(1.5 pixels, 2x the median distance of its side to its profile); the prism test's band is 3x max(2.5 pixels, 0.15x the median mesh edge) + 2 pixels either way")] = None,
     cap_cos: Annotated[float, Field(gt=0.5, lt=1, description="a normal is along the axis (cap) when |n·d| >= this")] = 0.9,
     side_sin: Annotated[float, Field(gt=0, lt=0.5, description="a normal is across the axis (side) when |n·d| <= this")] = 0.3,
-    min_share: Annotated[float, Field(gt=0.5, le=1, description="share of its area a prism must have on its side (on the mid-height profile, between the caps) or its caps (at the two heights, inside the profile); the bridge's TSDF gears: 0.90-0.94 (rounded edges)")] = 0.8,
+    min_share: Annotated[float, Field(gt=0.5, le=1, description="share of its area a prism must have on its side (on its profile, between the caps) or its caps (at the two heights, inside the profile); the bridge's TSDF gears: 0.90-0.94 (rounded edges)")] = 0.8,
     min_arc_span_deg: Annotated[float, Field(gt=0, le=360, description="an arc not concentric with another is kept when it spans at least this (deg); shorter ones are free-form")] = 60.0,
 ) -> BRep:
     """Rebuild prismatic parts as closed solids: profile from the mesh's mid-height slice, lines / arcs / B-splines, extruded.
@@ -887,7 +887,7 @@ def prisms(
         prof_share = float(A[fi][on_side | on_cap].sum() / A[fi].sum())
         info["explained_share"] = round(prof_share, 4)
         if prof_share < min_share:
-            info["why"] = (f"{100 * prof_share:.1f} % of its area lies on the extrusion of its mid-height profile "
+            info["why"] = (f"{100 * prof_share:.1f} % of its area lies on the extrusion of its profile "
                            f"between its two caps (at least {100 * min_share:.0f} % needed): not one prism")
             continue
         to3d = _To3D(hb * d, x, y, d)
