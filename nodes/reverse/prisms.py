@@ -781,7 +781,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="3", requires=("build123d",))
+@node("reverse.prisms", version="4", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,
