@@ -176,7 +176,18 @@ def part_field(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray
     lab = seg_part[kk[j]]
     if seg_normal is not None:  # near the slice: the nearest segment that has the pixel on its inner side (where
         near = np.flatnonzero((dist < 8 * px) & ins)  # two parts nearly touch, a pixel inside one lies
-        if len(near):  # within a pixel of the other's outline, on its outer side)
+        other = seg_part[kk] != part  # within a pixel of the other's outline, on its outer side); only within
+        if len(near) and other.any():  # 12 px of another part's outline (elsewhere every candidate is this part's)
+            from scipy.ndimage import distance_transform_edt
+
+            ij = np.floor((Q[other] - lo) / px).astype(np.int64)
+            ok = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
+            hit = np.ones((H, W), bool)
+            hit[ij[ok, 1], ij[ok, 0]] = False
+            near = near[(distance_transform_edt(hit) < 12).ravel()[pix[near]]] if not hit.all() else near[:0]
+        elif len(near):
+            near = near[:0]
+        if len(near):
             _, jj = tree.query(G[near], k=24, workers=1)
             inner = np.einsum("nkc,nkc->nk", G[near][:, None, :] - Q[jj], seg_normal[kk[jj]]) <= 0
             first = np.where(inner.any(1), np.argmax(inner, 1), 0)
