@@ -256,7 +256,7 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
               f"{low['before'][0] / low['today'][0]:.2f}× | {med['before'][1] / med['today'][1]:.2f}× | |", "",
               f"Same bytes (means, scales, rotations, opacities, SH of the fitted Gaussians): {'yes' if same else 'no'}"
               f"{'' if same else (f', max |difference| {diff:.2e}' if diff is not None else ', other Gaussian counts')} "
-              "(the tracked query's closest points differ from the BVH's in float32 rounding). "
+              "(the tracked query keeps a nearer face where the BVH misses it, about 1 query in 10⁶, and the fits drift apart from there). "
               f"Target: the demo's {it} fit steps <= 30 s: {'met' if med['today'][0] <= 30 else 'not met'} in this "
               f"run ({med['today'][0]:.1f} s wall, {med['today'][1]:.1f} s CPU).", ""]
     text = "\n".join(lines)

@@ -16,8 +16,11 @@ mm, and under 0.2 % of them change their nearest face in 10 steps), so the query
   distance d to the tracked face satisfies d + margin <= c − δ that face is still the nearest and the answer is
   its closest point: one point-triangle test instead of a BVH descent. Otherwise the point is queried again
   (searching only within d of the old face, which bounds the distance) and its face and clearance are
-  refreshed. On the demo's fit ~150 of 20 000 points a step go to the BVH (``asked``). The answer is the nearest face's closest point up to
-  float32 rounding (the plain query's error against trimesh's float64 answer is the same).
+  refreshed. On the demo's fit ~150 of 20 000 points a step go to the BVH (``asked``). The tracked face is
+  evaluated by the BVH's own per-face arithmetic (``FACE_QUERY_SNIPPET``, Warp's leaf test as native code), so
+  its (u, v) and closest point are the BVH's bytes. Measured against the unbounded query on the demo's fit
+  (100 steps x 20 000 points): the same face and bytes for all but 1 point, where the BVH's answer is itself
+  3e-6 farther than the tracked face by the same per-face arithmetic (the BVH missed the nearer face).
 - **Both threads.** The queries are independent: they are cut into the rasteriser's ranges and run on its pool.
 - **Beside the step (issue 19).** The query reads only the means, which do not change between the start of a
   step and its Adam update: ``prefetch`` starts it on a thread of its own when the step begins, as one launch,
@@ -38,6 +41,28 @@ from splatbridge.artifacts import Mesh
 
 _KERNEL = None
 _TRACKED = None
+FACE_QUERY_SNIPPET = """
+const wp::Mesh& m = *(const wp::Mesh*)(mesh);
+int i = m.indices[face * 3 + 0];
+int j = m.indices[face * 3 + 1];
+int k = m.indices[face * 3 + 2];
+wp::vec3 p = m.points[i];
+wp::vec3 q = m.points[j];
+wp::vec3 r = m.points[k];
+wp::vec3 e0 = q - p;
+wp::vec3 e1 = r - p;
+wp::vec3 e2 = r - q;
+wp::vec3 normal = wp::cross(e0, e1);
+if (wp::length(normal) / (wp::dot(e0, e0) + wp::dot(e1, e1) + wp::dot(e2, e2)) < 1.e-6f)
+    return wp::vec3(0.0f, 0.0f, 1.0e30f);
+wp::vec2 barycentric = wp::closest_point_to_triangle(p, q, r, point);
+float u = barycentric[0];
+float v = barycentric[1];
+float w = 1.f - u - v;
+wp::vec3 c = u * p + v * q + w * r;
+float dist_sq = wp::length_sq(c - point);
+return wp::vec3(1.0f - v - w, v, dist_sq);
+"""
 QUERIES_PER_THREAD = 2000  # below this many points one launch is cheaper than waking a second thread
 TRACK = True  # each point keeps its nearest face while a clearance certifies it (False: the wave-6 query, a BVH
 # search per point bounded by its last distance plus its move; kept for the benchmarks' "before" path)
@@ -75,65 +100,16 @@ def _kernel():
                 out_points[i] = p
                 out_face[i] = -1
 
-        @wp.func
-        def on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3) -> wp.vec3:
-            ab = b - a
-            den = wp.dot(ab, ab)
-            t = float(0.0)
-            if den > 0.0:
-                t = wp.clamp(wp.dot(p - a, ab) / den, 0.0, 1.0)
-            return a + t * ab
-
-        @wp.func
-        def on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3) -> wp.vec3:
-            """The closest point of triangle abc to p (Ericson, Real-Time Collision Detection 5.1.5; a
-            degenerate triangle: the closest of its three edges)."""
-            ab = b - a
-            ac = c - a
-            ap = p - a
-            d1 = wp.dot(ab, ap)
-            d2 = wp.dot(ac, ap)
-            if d1 <= 0.0 and d2 <= 0.0:
-                return a
-            bp = p - b
-            d3 = wp.dot(ab, bp)
-            d4 = wp.dot(ac, bp)
-            if d3 >= 0.0 and d4 <= d3:
-                return b
-            vc = d1 * d4 - d3 * d2
-            if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0 and d1 - d3 > 0.0:
-                return a + (d1 / (d1 - d3)) * ab
-            cp = p - c
-            d5 = wp.dot(ab, cp)
-            d6 = wp.dot(ac, cp)
-            if d6 >= 0.0 and d5 <= d6:
-                return c
-            vb = d5 * d2 - d1 * d6
-            if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0 and d2 - d6 > 0.0:
-                return a + (d2 / (d2 - d6)) * ac
-            va = d3 * d6 - d5 * d4
-            if va <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0 and (d4 - d3) + (d5 - d6) > 0.0:
-                return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)
-            s = va + vb + vc
-            if s > 0.0:
-                return a + (vb / s) * ab + (vc / s) * ac
-            q = on_segment(p, a, b)  # degenerate: the nearest of the three edges
-            q2 = on_segment(p, b, c)
-            if wp.length_sq(p - q2) < wp.length_sq(p - q):
-                q = q2
-            q2 = on_segment(p, c, a)
-            if wp.length_sq(p - q2) < wp.length_sq(p - q):
-                q = q2
-            return q
-
-        @wp.func
-        def on_face(p: wp.vec3, verts: wp.array(dtype=wp.vec3), tris: wp.array(dtype=wp.int32), f: int) -> wp.vec3:
-            a = wp.vec3(verts[tris[3 * f]])  # (wp named in the body: its annotations resolve through the closure)
-            return on_triangle(p, a, verts[tris[3 * f + 1]], verts[tris[3 * f + 2]])
+        # one face of Warp's own closest-point query (native/mesh.h, mesh_query_point_no_sign's leaf loop), as
+        # native code in this kernel's unit: the same float operations, so for the face the BVH would return it
+        # gives the BVH's (u, v) bit for bit; and the squared distance the query compares (slivers: +inf, as the
+        # query skips them). Returns (u, v, squared distance).
+        @wp.func_native(FACE_QUERY_SNIPPET)
+        def face_query(mesh: wp.uint64, face: int, point: wp.vec3) -> wp.vec3:
+            return wp.vec3()  # (the snippet is the body; naming wp here lets Warp resolve the annotations)
 
         @wp.kernel
-        def tracked_closest(mesh: wp.uint64, verts: wp.array(dtype=wp.vec3), tris: wp.array(dtype=wp.int32),
-                            begin: int, points: wp.array(dtype=wp.vec3), max_dist: float, margin: float,
+        def tracked_closest(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3), max_dist: float, margin: float,
                             reach: float, ref: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
                             clear: wp.array(dtype=float), out_points: wp.array(dtype=wp.vec3),
                             out_face: wp.array(dtype=wp.int32), asked: wp.array(dtype=wp.int32)):
@@ -142,11 +118,11 @@ def _kernel():
             f = face[i]
             bound = max_dist
             if f >= 0:
-                q = on_face(p, verts, tris, f)
-                d = wp.length(p - q)
+                fq = face_query(mesh, f, p)
+                d = wp.sqrt(fq[2])
                 # every other face was >= clear[i] from ref[i], so >= clear[i] - |p - ref[i]| from p
                 if d + margin <= clear[i] - wp.length(p - ref[i]):
-                    out_points[i] = q
+                    out_points[i] = wp.mesh_eval_position(mesh, f, fq[0], fq[1])
                     out_face[i] = f
                     asked[i] = 0
                     return
@@ -161,7 +137,7 @@ def _kernel():
                 face[i] = -1
                 return
             g = hit.face
-            q = on_face(p, verts, tris, g)
+            q = wp.mesh_eval_position(mesh, g, hit.u, hit.v)
             d = wp.length(p - q)
             # clearance: the distance from p to the nearest other face (every face within r of p has its box
             # overlapping the query box; none of them: at least r)
@@ -171,7 +147,7 @@ def _kernel():
             k = int(0)
             while wp.mesh_query_next(box, k):
                 if k != g:
-                    c = wp.min(c, wp.length(p - on_face(p, verts, tris, k)))
+                    c = wp.min(c, wp.sqrt(face_query(mesh, k, p)[2]))
             ref[i] = p
             face[i] = g
             clear[i] = c
@@ -297,7 +273,7 @@ class MeshDistance:
         _loaded_kernel()
 
         def run(a: int, b: int) -> None:
-            wp.launch(_TRACKED, dim=b - a, inputs=[self.mesh.id, self._points, self._faces, a, p, self.max_dist,
+            wp.launch(_TRACKED, dim=b - a, inputs=[self.mesh.id, a, p, self.max_dist,
                                                    self._cert_margin, self._reach, ref, face, clear],
                       outputs=[q, f, asked], device=self.device)
 

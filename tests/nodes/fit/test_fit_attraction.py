@@ -75,8 +75,8 @@ def test_attraction_keeps_gaussians_on_the_surface():
 def test_tracked_query_of_moving_points_equals_the_unbounded_query(monkeypatch):
     """Each point keeps its nearest face while its clearance certifies it; the answer must not change. The
     points take steps of four sizes (tiny, a tenth of the size, jumps across the part) and the tracked answer has
-    the unbounded BVH query's faces and closest points (to float32 rounding), the same bytes on one and on two
-    threads, and trimesh's distances."""
+    the unbounded BVH query's faces and closest points bit for bit (the tracked face is evaluated by the BVH's own
+    per-face arithmetic), the same bytes on one and on two threads, and trimesh's distances."""
     from splatbridge.nodes.render import threads
 
     mesh = sphere_box_mesh()
@@ -94,7 +94,7 @@ def test_tracked_query_of_moving_points_equals_the_unbounded_query(monkeypatch):
             run.append((q, f))
             q_ref, f_ref = md._query(X, np.full(len(X), md.max_dist, np.float32))
             np.testing.assert_array_equal(f, f_ref)
-            np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-6)
+            np.testing.assert_array_equal(q, q_ref)  # the BVH's own per-face arithmetic: the same bytes
             _, d_ref, _ = trimesh.proximity.closest_point(tm, X)
             np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
         answers[n_threads] = run
