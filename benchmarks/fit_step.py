@@ -10,10 +10,11 @@ The scene is ``benchmarks/fit.py``'s ``_step_scene``; the step is ``_runner`` he
 with absgrad, the 3DGS loss, backward, Adam; torch 1 thread). Legacy = ``nodes/render`` at
 ``benchmarks/support/legacy_raster.LEGACY_COMMIT`` with the step's torch side of then (autograd L1 + D-SSIM,
 ``losses._photometric_autograd``, and torch's per-op Adam); today = the trainer's (``losses.photometric_loss``'s
-closed-form gradient, fused Adam). "before" = today's code with this wave's two step changes switched off (the loss's blurs as one whole-matrix
-GEMM per axis, ``losses.BLUR_BLOCK = 0``; the mesh-attraction query inside the loss instead of prefetched
-beside the render, ``attraction.PREFETCH``; the wave-6 bounded BVH search per point instead of tracked faces,
-``attraction.TRACK``): it is the wave-6 step (the first two keep the bytes, the third moves float32 rounding of q).
+closed-form gradient, fused Adam). "before" = today's code with this wave's three step changes switched off (the
+loss's blurs as one whole-matrix GEMM per axis, ``losses.BLUR_BLOCK = 0``; the mesh-attraction query inside the
+loss instead of prefetched beside the render, ``attraction.PREFETCH``; the wave-6 bounded BVH search per point
+instead of tracked faces, ``attraction.TRACK``): it is the wave-6 step (the first two keep the bytes; the third has
+the BVH's bytes except where the BVH misses a nearer face, about 1 answer in 10⁶).
 All paths run interleaved on the same Gaussians and views. Reported per path: median wall ms of
 forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
 2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
@@ -361,8 +362,9 @@ def main(argv=None) -> int:
          "loss and torch's per-op Adam; **before** = today's code with this wave's step changes off (photometric "
          "loss's blurs as one whole-matrix GEMM per axis; attraction query inside the loss, a bounded BVH search "
          "per point), i.e. the wave-6 step; **today** = blocked band GEMMs (`losses.BLUR_BLOCK`) and the attraction "
-         "query prefetched beside the render, answered from tracked faces (`attraction.TRACK`). {P['reps']} steps per path, interleaved (ABC CBA ...) after {P['warm']} "
-         f"warm-up steps. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: other engineers "
+         "query prefetched beside the render, answered from tracked faces (`attraction.TRACK`). "
+         f"{P['reps']} steps per path, interleaved (ABC CBA ...) after {P['warm']} warm-up steps. Load average "
+         f"{load0:.1f} → {load1:.1f} on {os.cpu_count()} cores: other engineers "
          "share the machine, so wall times are inflated; compare paths within this table (same process, "
          "interleaved), the CPU times and the idle estimate.", "",
          "| path | fwd wall (ms) | bwd wall (ms) | Adam wall (ms) | fwd+bwd+Adam wall, median (ms) | least "
@@ -403,15 +405,13 @@ def main(argv=None) -> int:
               f"{low['today']:.1f} ms, idle 2-core estimate {idle:.1f} ms (the prefetched query taken as hidden: a "
               f"lower bound); 1000 steps at that estimate: {idle:.1f} s, at half the CPU per step "
               f"{med['today'][3] / 2:.1f} s (the demo's fit adds density control, evaluations and I/O).", ""]
-        text = "\n".join(L)
-        print(text)
-        out_path.write_text(text + "\n")
-        return 0
-    L += ["", f"Target fwd+bwd+Adam <= {TARGET_MS:.0f} ms on 2 threads (issue 19, the 30k step): today's median "
-          f"wall {tot['today']:.1f} ms under the load above, least disturbed {low['today']:.1f} ms; idle 2-core "
-          f"estimate {idle:.1f} ms ({'met' if idle <= TARGET_MS else 'not met'}). Ratio against legacy (target 3×): "
-          f"{tot['legacy'] / tot['today']:.2f}× wall, {med['legacy'][3] / med['today'][3]:.2f}× CPU. 1000 steps at "
-          f"the idle estimate: {idle:.1f} s (the demo's fit adds density control, evaluations and I/O).", ""]
+    else:
+        L += ["", f"Target fwd+bwd+Adam <= {TARGET_MS:.0f} ms on 2 threads (issue 19, the 30k step): today's "
+              f"median wall {tot['today']:.1f} ms under the load above, least disturbed {low['today']:.1f} ms; idle "
+              f"2-core estimate {idle:.1f} ms ({'met' if idle <= TARGET_MS else 'not met'}). Ratio against legacy "
+              f"(target 3×): {tot['legacy'] / tot['today']:.2f}× wall, {med['legacy'][3] / med['today'][3]:.2f}× "
+              f"CPU. 1000 steps at the idle estimate: {idle:.1f} s (the demo's fit adds density control, evaluations "
+              "and I/O).", ""]
     text = "\n".join(L)
     print(text)
     out_path.write_text(text + "\n")
