@@ -109,8 +109,8 @@ def _kernel():
             return wp.vec3()  # (the snippet is the body; naming wp here lets Warp resolve the annotations)
 
         @wp.kernel
-        def tracked_closest(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3), max_dist: float, margin: float,
-                            reach: float, ref: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
+        def tracked_closest(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3), max_dist: float,
+                            margin: float, reach: float, ref: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
                             clear: wp.array(dtype=float), out_points: wp.array(dtype=wp.vec3),
                             out_face: wp.array(dtype=wp.int32), asked: wp.array(dtype=wp.int32)):
             i = begin + wp.tid()
@@ -129,7 +129,7 @@ def _kernel():
                 bound = d + margin  # the last face bounds the distance: a short BVH search
             asked[i] = 1
             hit = wp.mesh_query_point_no_sign(mesh, p, bound)
-            if not hit.result:
+            if not hit.result and bound < max_dist:  # a bound can only miss through float error: ask without it
                 hit = wp.mesh_query_point_no_sign(mesh, p, max_dist)
             if not hit.result:
                 out_points[i] = p
@@ -172,6 +172,14 @@ def _loaded_kernel():
 
 
 _LOADED = False
+
+
+def _run_split(run, n: int, split: bool) -> None:
+    """``run(a, b)`` over n points: cut into the rasteriser's thread ranges when ``split`` and n is large enough,
+    else one launch (the prefetch thread's, or a few points)."""
+    from splatbridge.nodes.render import threads
+
+    threads.run_ranges(run, threads.split(n, threads.get_threads() if split and n >= QUERIES_PER_THREAD else 1))
 
 
 class MeshDistance:
@@ -220,7 +228,7 @@ class MeshDistance:
         self._pending = (self._key(means), _background().submit(self._closest, pts, False))
 
     def _settle(self):
-        """Wait for a prefetch nobody took (its ``_last`` update must land before the next query starts)."""
+        """Wait for a prefetch nobody took (its tracked-face update must land before the next query starts)."""
         if self._pending is not None:
             pending, self._pending = self._pending, None
             pending[1].result()
@@ -229,7 +237,7 @@ class MeshDistance:
         """points (N, 3) -> closest surface points (N, 3) float32 and their face ids (N,) int32.
 
         When the last call had as many points (a fit step after the one before, no densification in
-        between), each search is bounded by that call's distance plus how far the point moved."""
+        between), each point keeps its face while its clearance certifies it (module docstring)."""
         self._settle()
         return self._closest(points, True)
 
@@ -257,8 +265,6 @@ class MeshDistance:
     def _tracked(self, pts: np.ndarray, split: bool) -> tuple[np.ndarray, np.ndarray]:
         """Closest points by the tracked query (module docstring): per point, its last nearest face while the
         clearance certifies it, else a BVH query that refreshes the face and the clearance."""
-        from splatbridge.nodes.render import threads
-
         wp = self._wp
         n = len(pts)
         if self._track is None or self._track[0].shape[0] != n:  # first call, or densified: no face known
@@ -277,15 +283,13 @@ class MeshDistance:
                                                    self._cert_margin, self._reach, ref, face, clear],
                       outputs=[q, f, asked], device=self.device)
 
-        threads.run_ranges(run, threads.split(n, threads.get_threads() if split and n >= QUERIES_PER_THREAD else 1))
+        _run_split(run, n, split)
         self.asked = int(asked.numpy().sum())
         return q.numpy(), f.numpy()
 
     def _query(self, pts: np.ndarray, radius: np.ndarray, split: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """One bounded BVH query per point; ``split``: over the rasteriser's threads (else one launch, for the
         prefetch thread). Each point's answer is its own launch's, whatever the split."""
-        from splatbridge.nodes.render import threads
-
         wp = self._wp
         n = len(pts)
         p = wp.array(pts, dtype=wp.vec3, device=self.device)
@@ -296,7 +300,7 @@ class MeshDistance:
         def run(a: int, b: int) -> None:
             wp.launch(_kernel(), dim=b - a, inputs=[self.mesh.id, a, p, r], outputs=[q, f], device=self.device)
 
-        threads.run_ranges(run, threads.split(n, threads.get_threads() if split and n >= QUERIES_PER_THREAD else 1))
+        _run_split(run, n, split)
         return q.numpy(), f.numpy()
 
     def distances(self, points: np.ndarray) -> np.ndarray:
