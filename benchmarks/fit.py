@@ -172,21 +172,19 @@ def step_main(tiny: bool, out_path: Path, threads: int) -> int:
 
 DEMO_MARK = "<!-- fit.py --demo -->"
 DEMO_PATHS = ("before", "today")
+DRIFT = (" (the tracked query keeps a nearer face where the BVH misses it, about 1 query in 10⁶, and the fits drift "
+         "apart from there)")
 
 
 def _demo_inputs(iterations: int | None):
-    """graphs/bridge.yaml's ``fitted`` node: its upstream ops called with the graph's params, and its FitConfig
-    (``${params.x}`` resolved from the graph's params). Returns (gaussians, cameras, target, mesh, cfg, params)."""
-    import re
+    """graphs/bridge.yaml's ``fitted`` node: its upstream ops called with the graph's params (as the engine resolves
+    them, ``load_graph``), and its FitConfig. Returns (gaussians, cameras, target, mesh, cfg, params)."""
+    from splatbridge.graph import load_graph
+    from splatbridge.manifest import registry
 
-    import yaml
-
-    g = yaml.safe_load((ROOT / "graphs" / "bridge.yaml").read_text())
-    gp = dict(g["params"])
-    if iterations:
-        gp["iterations"] = iterations
-    res = lambda v: gp[re.fullmatch(r"\$\{params\.(\w+)\}", v)[1]] if isinstance(v, str) and v.startswith("${") else v  # noqa: E731
-    nodes = {k: {p: res(v) for p, v in n.get("params", {}).items()} for k, n in g["nodes"].items()}
+    g = load_graph(ROOT / "graphs" / "bridge.yaml", {"params": {"iterations": iterations}} if iterations else None,
+                   registry=registry())
+    nodes = {k: n.get("params", {}) for k, n in g.config["nodes"].items()}
     mesh = tessellate_node(template(**nodes["cad"]), **nodes["mesh"])
     init = from_samples(poisson_disk(mesh, **nodes["samples"]), **nodes["init"])
     cams = orbit(mesh, **nodes["cameras"])
@@ -196,7 +194,8 @@ def _demo_inputs(iterations: int | None):
 
 def _demo_path(path: str):
     """Switch this wave's step changes off ("before": the wave-6 step) or on ("today"): the blocked blurs and the
-    prefetch keep the bytes, the tracked attraction query moves their last digits (float32 rounding of q)."""
+    prefetch keep the bytes; the tracked attraction query has the BVH's bytes except where the BVH misses a nearer
+    face (about 1 answer in 10⁶), from where the fits drift apart."""
     from splatbridge.nodes.fit import attraction, losses
 
     if not hasattr(losses, "_BLOCK_DEFAULT"):
@@ -243,8 +242,9 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
              f"threads, torch 1 thread. **before** = today's code with the loss's blurs as one whole-matrix GEMM "
              f"per axis and the attraction query inside the loss, a bounded BVH search per point (the wave-6 step); "
              f"**today** = blocked band GEMMs, the query prefetched beside the render, and tracked faces "
-             f"(`attraction.TRACK`: a BVH query only where a point's clearance no longer certifies its face). {rounds} rounds, alternated (AB BA "
-             f"...) in one process. Load average {load0:.1f} → {load1:.1f} on {os.cpu_count()} cores (shared "
+             f"(`attraction.TRACK`: a BVH query only where a point's clearance no longer certifies its face). "
+             f"{rounds} rounds, alternated (AB BA ...) in one process. Load average {load0:.1f} → {load1:.1f} on "
+             f"{os.cpu_count()} cores (shared "
              "machine: wall times are inflated; compare the paths, and the CPU).", "",
              "| path | fit wall (s), median | fit wall, least disturbed (s) | CPU (s), median | held-out PSNR (dB) |",
              "|---|---|---|---|---|"]
@@ -255,8 +255,8 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
     lines += [f"| **ratio before / today** | **{med['before'][0] / med['today'][0]:.2f}×** | "
               f"{low['before'][0] / low['today'][0]:.2f}× | {med['before'][1] / med['today'][1]:.2f}× | |", "",
               f"Same bytes (means, scales, rotations, opacities, SH of the fitted Gaussians): {'yes' if same else 'no'}"
-              f"{'' if same else (f', max |difference| {diff:.2e}' if diff is not None else ', other Gaussian counts')} "
-              "(the tracked query keeps a nearer face where the BVH misses it, about 1 query in 10⁶, and the fits drift apart from there). "
+              f"{'' if same else (f', max |difference| {diff:.2e}' if diff is not None else ', other Gaussian counts')}"
+              f"{'' if same else DRIFT}. "
               f"Target: the demo's {it} fit steps <= 30 s: {'met' if med['today'][0] <= 30 else 'not met'} in this "
               f"run ({med['today'][0]:.1f} s wall, {med['today'][1]:.1f} s CPU).", ""]
     text = "\n".join(lines)
