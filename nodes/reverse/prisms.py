@@ -13,11 +13,11 @@ Per part (the mesh's part ids; connected components when it has one part):
    extracted surface's scatter and local defects differ between heights): outer loops and holes.
 3. **Segmentation.** Each loop is cut into straight lines, circular arcs and free-form runs by region growing
    along the loop (max fit error ``tolerance``; and a line's or an arc's RMS residual at most the denoised
-   profile's own noise, so a run that is neither within the noise is free-form). A fit error alone cannot tell an involute flank from an arc
-   (a 20°-involute gear flank of module 2 lies within 0.024 mm of its best circle), so an arc is kept only
-   when it is *anchored*: it spans at least ``min_arc_span_deg``, or it fits (within the tolerance) a circle
-   about the centre of an anchored arc of the same part (tip and root arcs about a bore). Unanchored arcs
-   join the free-form runs, which become B-spline edges.
+   profile's own noise, so a run that is neither within the noise is free-form). A fit error alone cannot tell
+   an involute flank from an arc (a 20°-involute gear flank of module 2 lies within 0.024 mm of its best
+   circle), so an arc is kept only when it is *anchored*: it spans at least ``min_arc_span_deg``, or it fits
+   (within the tolerance) a circle about the centre of an anchored arc of the same part (tip and root arcs
+   about a bore). Unanchored arcs join the free-form runs, which become B-spline edges.
 4. **Solid.** Edges meet at shared junction points (curve intersections, or projections), the outer wire
    and the hole wires make a planar face, extruded between the cap heights: a closed solid by construction.
    Extruded B-spline edges give surfaces of linear extrusion, converted to B-spline surfaces
@@ -139,6 +139,23 @@ def slice_segments(V: np.ndarray, F: np.ndarray, d: np.ndarray, h: float):
     return np.stack([cross(a, b), cross(a, c)], 1), cut
 
 
+def _densify(a: np.ndarray, b: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every <= step along the segments a[k] -> b[k] (both ends included), and each point's segment k."""
+    m = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step)).astype(np.int64)
+    kk = np.repeat(np.arange(len(a)), m + 1)
+    tt = (np.arange((m + 1).sum()) - np.repeat(np.cumsum(m + 1) - (m + 1), m + 1)) / np.repeat(m, m + 1)
+    return a[kk] + tt[:, None] * (b[kk] - a[kk]), kk
+
+
+def _pixels_of(Q: np.ndarray, lo: np.ndarray, px: float, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) mask of the window's pixels that the points Q fall in."""
+    ij = np.floor((Q - lo) / px).astype(np.int64)
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < shape[1]) & (ij[:, 1] >= 0) & (ij[:, 1] < shape[0])
+    hit = np.zeros(shape, bool)
+    hit[ij[ok, 1], ij[ok, 0]] = True
+    return hit
+
+
 # the pixel queries of part_field run on every core (scipy's workers): each pixel's answer is its own query's, so the
 # field is the same whatever the count (on the demo's mesh: 31.6 -> 20.8 s wall, the same B-rep)
 QUERY_WORKERS = -1
@@ -168,11 +185,7 @@ def part_field(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray
     np.add.at(D, (rows, cols), 1)
     inside = (np.cumsum(D, 1)[:, :W] % 2) == 1
     # distance to the slice and the part of the nearest segment (segments densified to px / 3)
-    L = np.linalg.norm(b - a, axis=1)
-    m = np.maximum(1, np.ceil(L / (px / 3))).astype(np.int64)
-    kk = np.repeat(np.arange(len(seg2)), m + 1)
-    tt = (np.arange((m + 1).sum()) - np.repeat(np.cumsum(m + 1) - (m + 1), m + 1)) / np.repeat(m, m + 1)
-    Q = a[kk] + tt[:, None] * (b[kk] - a[kk])
+    Q, kk = _densify(a, b, px / 3)
     pix = np.arange(H * W) if mask is None else np.flatnonzero(mask.ravel())
     G = np.c_[lo[0] + (pix % W + 0.5) * px, lo[1] + (pix // W + 0.5) * px]
     ins = inside.ravel()[pix]
@@ -185,11 +198,8 @@ def part_field(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray
         if len(near) and other.any():  # 12 px of another part's outline (elsewhere every candidate is this part's)
             from scipy.ndimage import distance_transform_edt
 
-            ij = np.floor((Q[other] - lo) / px).astype(np.int64)
-            ok = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
-            hit = np.ones((H, W), bool)
-            hit[ij[ok, 1], ij[ok, 0]] = False
-            near = near[(distance_transform_edt(hit) < 12).ravel()[pix[near]]] if not hit.all() else near[:0]
+            hit = _pixels_of(Q[other], lo, px, (H, W))
+            near = near[(distance_transform_edt(~hit) < 12).ravel()[pix[near]]] if hit.any() else near[:0]
         elif len(near):
             near = near[:0]
         if len(near):
@@ -215,13 +225,6 @@ def field_loops(f: np.ndarray, lo: np.ndarray, px: float) -> list[np.ndarray]:
             continue
         loops.append(np.c_[lo[0] + (c[:-1, 1] + 0.5) * px, lo[1] + (c[:-1, 0] + 0.5) * px])
     return loops
-
-
-def part_contours(seg2: np.ndarray, seg_part: np.ndarray, part: int, lo: np.ndarray, hi: np.ndarray, px: float,
-                  seg_normal: np.ndarray | None = None):
-    """Closed sub-pixel contours of ``part_field`` (clipped at 4 px), and the field."""
-    f = part_field(seg2, seg_part, part, lo, hi, px, seg_normal)
-    return field_loops(f, lo, px), f
 
 
 def _signed_area(P: np.ndarray) -> float:
@@ -291,14 +294,7 @@ def median_field(V, F, N, d, x, y, heights, face_label, lab, lo, hi, px, band, f
     sl = [_slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px) for h in heights]
     hit = np.zeros(f0.shape, bool)
     for seg2, sp, _ in sl:  # pixels the slices' outlines of this part pass through, then within band of them
-        a, b = seg2[sp == lab, 0], seg2[sp == lab, 1]
-        m = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.5 * px))).astype(np.int64)
-        kk = np.repeat(np.arange(len(a)), m + 1)
-        tt = (np.arange((m + 1).sum()) - np.repeat(np.cumsum(m + 1) - (m + 1), m + 1)) / np.repeat(m, m + 1)
-        Q = a[kk] + tt[:, None] * (b[kk] - a[kk])
-        ij = np.floor((Q - lo) / px).astype(np.int64)
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < f0.shape[1]) & (ij[:, 1] >= 0) & (ij[:, 1] < f0.shape[0])
-        hit[ij[ok, 1], ij[ok, 0]] = True
+        hit |= _pixels_of(_densify(seg2[sp == lab, 0], seg2[sp == lab, 1], 0.5 * px)[0], lo, px, f0.shape)
     mask = (np.abs(f0) < band) | (distance_transform_edt(~hit) * px < band + px)
     fs = np.empty((len(heights),) + f0.shape, np.float32)
     for i, (seg2, sp, n2) in enumerate(sl):
@@ -306,7 +302,9 @@ def median_field(V, F, N, d, x, y, heights, face_label, lab, lo, hi, px, band, f
     fm = np.median(fs, 0).astype(float)
     h2 = len(heights) // 2
     on = np.abs(fm) < px
-    noise = 0.5 * float(np.median(np.abs(np.median(fs[:h2], 0) - np.median(fs[-h2:], 0))[on])) if on.any() and h2 else math.nan
+    noise = math.nan
+    if on.any() and h2:
+        noise = 0.5 * float(np.median(np.abs(np.median(fs[:h2], 0) - np.median(fs[-h2:], 0))[on]))
     return fm, noise
 
 
@@ -371,10 +369,10 @@ def fit_circle(Q: np.ndarray, centre: np.ndarray | None = None):
 # a run that fits both a line and an arc within the tolerance is an arc when the line's RMS exceeds the arc's by
 # this factor (involute flanks: sagitta 0.1-0.2 mm over 3-5 mm, within the tolerance of their chord)
 LINE_RMS_RATIO = 1.25
-# a line must explain its points to within the denoised profile's own noise: its RMS residual (up to the fit
-# error's quantile) at most this many
-# times the profile noise (``median_field``; floor LINE_RMS_FLOOR pixels). Within the fit tolerance alone a
-# bowed run (an involute flank: sagitta 0.1-0.2 mm over 3-5 mm on the bridge's gears) passes as a line
+# a line (or an arc) must explain its points to within the denoised profile's own noise: its RMS residual (up to
+# the fit error's quantile) at most this many times the profile noise (``median_field``; floor LINE_RMS_FLOOR
+# pixels). Within the fit tolerance alone a bowed run (an involute flank: sagitta 0.1-0.2 mm over 3-5 mm on the
+# bridge's gears) passes as a line
 LINE_RMS_NOISE = 1.0
 LINE_RMS_FLOOR = 0.5
 
@@ -405,7 +403,8 @@ def _fit_run(Q: np.ndarray, tol: float, rmax: float, line_rms: float = math.inf)
 CORNER_DEG = 30.0  # a loop point turning more than this (over ±3 tolerances of arc length) is a corner
 
 
-def _grow(Pc: np.ndarray, i: int, end: int, min_pts: int, tol: float, rmax: float, line_rms: float = math.inf) -> int | None:
+def _grow(Pc: np.ndarray, i: int, end: int, min_pts: int, tol: float, rmax: float,
+          line_rms: float = math.inf) -> int | None:
     """The largest j <= end such that Pc[i..j] fits a line or an arc within tol (None: not min_pts)."""
     if i + min_pts > end or _fit_run(Pc[i:i + min_pts + 1], tol, rmax, line_rms) is None:
         return None
