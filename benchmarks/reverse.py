@@ -411,26 +411,17 @@ def _cpu_all() -> float:
 
 def bridge_mesh(cache_dir: str, options: dict | None = None):
     """The bridge graph's ``repaired`` mesh and its CAD tessellation ``mesh``, run with this cache (cold: minutes);
-    ``options``: the planetary_gearbox template's options instead of its defaults (a copy of the graph)."""
-    import tempfile
-
+    ``options``: the planetary_gearbox template's options instead of its defaults (a graph override of its cad node)."""
     from splatbridge.cache import Cache
     from splatbridge.graph import load_graph
     from splatbridge.manifest import registry
     from splatbridge.runner import run_graph
 
-    path = Path(__file__).resolve().parents[1] / "graphs" / "bridge.yaml"
-    with tempfile.TemporaryDirectory() as tmp:
-        if options:
-            text = path.read_text()
-            old = "params: {template: planetary_gearbox}"
-            if old not in text:
-                raise SystemExit(f"{path}: no '{old}' to give the template options to")
-            opts = ", ".join(f"{k}: {v}" for k, v in options.items())
-            path = Path(tmp) / "bridge.yaml"
-            path.write_text(text.replace(old, f"params: {{template: planetary_gearbox, options: {{{opts}}}}}"))
-        g = load_graph(path, {"outputs": ["repaired", "mesh"]}, registry=registry())
-        res = run_graph(g, cache=Cache(cache_dir), workers=1)
+    overrides = {"outputs": ["repaired", "mesh"]}
+    if options:
+        overrides["nodes"] = {"cad": {"params": {"options": options}}}
+    g = load_graph(Path(__file__).resolve().parents[1] / "graphs" / "bridge.yaml", overrides, registry=registry())
+    res = run_graph(g, cache=Cache(cache_dir), workers=1)
     return res.artifact("repaired"), res.artifact("mesh")
 
 
@@ -476,7 +467,8 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         # held out: the whole bridge (fit, TSDF, repair) on the held-out gearbox's parameters
         opts = dict(PRISM_HELDOUT)["planetary_gearbox"]
         rep, ref_b = bridge_mesh(bridge_cache, opts)
-        cases.append(("gearbox " + ",".join(f"{k}={v}" for k, v in opts.items()) + ", bridge TSDF mesh (held out)", rep, ref_b))
+        tag = ",".join(f"{k}={v}" for k, v in opts.items())
+        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out)", rep, ref_b))
     for name, opts in PRISM_HELDOUT:
         m = tessellate(build_template(name, **opts))
         tag = name + ("" if not opts else " " + ",".join(f"{k}={v}" for k, v in opts.items()))
