@@ -243,7 +243,7 @@ def _profile(step, n_steps: int) -> dict[str, float]:
     fn_cls.forward = staticmethod(timed("rasteriser forward, all", r_fwd))
     fn_cls.backward = staticmethod(timed("rasteriser backward, all", r_bwd))
     closest = MeshDistance._closest
-    MeshDistance._closest = timed("mesh attraction: closest-point query (Warp BVH)", closest)
+    MeshDistance._closest = timed("mesh attraction: closest-point query (tracked faces, Warp BVH where they lapse)", closest)
     try:
         for _ in range(n_steps):
             total += step()[3]
