@@ -230,7 +230,7 @@ def _profile(step, n_steps: int) -> dict[str, float]:
         return run
 
     def w_launch(kernel, *a, **k):
-        if kernel.key.endswith("closest_points"):  # the attraction's, timed as a whole below
+        if kernel.key.endswith(("closest_points", "tracked_closest")):  # the attraction's, timed as a whole below
             return launch(kernel, *a, **k)
         return timed(kernel.key + (" (adjoint)" if k.get("adjoint") else ""), launch)(kernel, *a, **k)
 
@@ -243,7 +243,8 @@ def _profile(step, n_steps: int) -> dict[str, float]:
     fn_cls.forward = staticmethod(timed("rasteriser forward, all", r_fwd))
     fn_cls.backward = staticmethod(timed("rasteriser backward, all", r_bwd))
     closest = MeshDistance._closest
-    MeshDistance._closest = timed("mesh attraction: closest-point query (tracked faces, Warp BVH where they lapse)", closest)
+    label = "mesh attraction: closest-point query (tracked faces, Warp BVH where they lapse)"
+    MeshDistance._closest = timed(label, closest)
     try:
         for _ in range(n_steps):
             total += step()[3]
