@@ -234,10 +234,15 @@ def _profile(step, n_steps: int) -> dict[str, float]:
             return launch(kernel, *a, **k)
         return timed(kernel.key + (" (adjoint)" if k.get("adjoint") else ""), launch)(kernel, *a, **k)
 
+    def w_replay(cmd, *a, **k):  # a recorded launch (render.launches.Chunked) replayed per chunk
+        return timed(cmd.kernel.key + (" (adjoint)" if cmd.adjoint else ""), replay)(cmd, *a, **k)
+
+    replay = wp.Launch.launch
     total = 0.0
     fn_cls = A._RasterizeFn
     r_fwd, r_bwd = fn_cls.forward, fn_cls.backward
     wp.launch, wp.utils.radix_sort_pairs = w_launch, timed("radix sort (depth + tile)", sort)
+    wp.Launch.launch = w_replay
     LOSS["today"] = timed("loss forward + its closed-form gradient (L1 + D-SSIM, torch)", loss_fn)
     torch.optim.Adam.step = timed("Adam (torch)", adam)
     fn_cls.forward = staticmethod(timed("rasteriser forward, all", r_fwd))
@@ -250,6 +255,7 @@ def _profile(step, n_steps: int) -> dict[str, float]:
             total += step()[3]
     finally:
         wp.launch, wp.utils.radix_sort_pairs = launch, sort
+        wp.Launch.launch = replay
         LOSS["today"], torch.optim.Adam.step = loss_fn, adam
         fn_cls.forward, fn_cls.backward = staticmethod(r_fwd), staticmethod(r_bwd)
         MeshDistance._closest = closest

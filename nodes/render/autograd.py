@@ -17,7 +17,7 @@ import warp as wp
 
 from splatbridge import InputError, NodeError
 
-from . import buffers, threads
+from . import buffers, launches, threads
 from . import kernels as K
 from . import surfel_kernels as SK
 from .reference import add_depth_normal, check_inputs, check_modes
@@ -323,8 +323,10 @@ class _RasterizeFn(torch.autograd.Function):
                     _wp(out["normal"], wp.vec3), _wp(out["part_id"]), _wp(T_final), _wp(last)]
             comp = K.composite
 
-        def run(_worker, t0, t1):
-            wp.launch(comp, t1 - t0, [t0, tiles_x, width, height] + shared, outs, device=_DEVICE)
+        chunk_launch = launches.Chunked(comp, [tiles_x, width, height] + shared, outs, device=_DEVICE)
+
+        def run(worker, t0, t1):
+            chunk_launch(worker, t0, t1 - t0)
 
         workers = threads.get_threads() if total >= _MIN_PARALLEL_PAIRS else 1
         chunks = _split_tiles(starts, ends, workers * _CHUNKS_PER_THREAD if workers > 1 else 1)
@@ -397,8 +399,11 @@ class _RasterizeFn(torch.autograd.Function):
 
         worker_outs = [_warp_views([adj[k][j] for k in names]) for j in range(nt)]  # once per worker, not per chunk
 
+        chunk_launch = launches.Chunked(comp_bw, [tiles_x, width, height] + shared, worker_outs,
+                                        per_worker_outputs=True, device=_DEVICE)
+
         def run(j, t0, t1):
-            wp.launch(comp_bw, t1 - t0, [t0, tiles_x, width, height] + shared, worker_outs[j], device=_DEVICE)
+            chunk_launch(j, t0, t1 - t0)
 
         if n and P:
             _run_static(run, ctx.chunks, nt, "composite_backward")
