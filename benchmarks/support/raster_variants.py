@@ -35,6 +35,7 @@ asserts when the text it patches has moved.
 from __future__ import annotations
 
 import argparse
+import collections
 import importlib
 import math
 import os
@@ -46,6 +47,7 @@ import time
 from pathlib import Path
 
 import torch
+import warp as wp
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -216,16 +218,25 @@ def _git_text(commit: str, name: str) -> str:
                           capture_output=True, text=True).stdout
 
 
+def _files(commit: str | None) -> list[str]:
+    """The modules of nodes/render at ``commit`` (None: the tree)."""
+    if commit is None:
+        return sorted(f.name for f in (ROOT / "nodes/render").glob("*.py"))
+    out = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", commit, "nodes/render/"], check=True,
+                         capture_output=True, text=True).stdout.split()
+    return [Path(f).name for f in out if f.endswith(".py")]
+
+
 def load(name: str, kernels_text: str, tmp: Path, commit: str | None):
     """``autograd`` of a temporary copy of nodes/render (at ``commit``, None: the tree) whose kernels.py is
     ``kernels_text``."""
     pkg = tmp / f"rv_{name}"
     pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    for f in FILES:
+    for f in _files(commit):
         text = kernels_text if f == "kernels.py" else (
             (ROOT / "nodes/render" / f).read_text() if commit is None else _git_text(commit, f))
         (pkg / f).write_text(text.replace("from .. import _native", "from splatbridge.nodes import _native"))
+    (pkg / "__init__.py").write_text("")
     return importlib.import_module(f"{pkg.name}.autograd")
 
 
@@ -244,13 +255,19 @@ def main(argv=None) -> int:
     ap.add_argument("--fwd-only", action="store_true", help="forward only (parameters without gradients)")
     ap.add_argument("--no-extras", action="store_true", help="extra_outputs=False (the fit's setting)")
     ap.add_argument("--fit-scene", action="store_true", help="benchmarks/fit_step.py's scene (gearbox, 30 k, 128²)")
+    ap.add_argument("--base", default=SCALAR_COMMIT,
+                    help="the baseline's commit (all of nodes/render from it; default: the wave-5 scalar kernels); "
+                         "e.g. HEAD for an A/B of the tree's uncommitted kernels.py against the last commit (then "
+                         "'today' is the tree's kernels.py with the base commit's other modules)")
+    ap.add_argument("--profile", action="store_true",
+                    help="also CPU ms per kernel (every launch timed by its thread's CPU clock; use --threads 1)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp(prefix="raster_variants_"))
     sys.path.insert(0, str(tmp))
-    scalar = _git_text(SCALAR_COMMIT, "kernels.py")
+    scalar = _git_text(a.base, "kernels.py")
     today = (ROOT / "nodes/render/kernels.py").read_text()
-    mods = {"scalar": load("scalar", scalar, tmp, SCALAR_COMMIT), "today": load("today", today, tmp, None)}
+    mods = {"scalar": load("scalar", scalar, tmp, a.base), "today": load("today", today, tmp, None if a.base == SCALAR_COMMIT else a.base)}
     for v in a.variants:
         mods[v] = load(v, variant_text(v, scalar, today), tmp, None if v in TODAY_VARIANTS else SCALAR_COMMIT)
     for m in mods.values():
@@ -298,10 +315,33 @@ def main(argv=None) -> int:
         print(f"{k}: same bytes as scalar: {same} (outputs {', '.join(keys)}: {same_fwd}); max |Δrgb| {float((o['rgb'] - o0['rgb']).abs().max()):.2e}, "
               f"max relative rgb/alpha difference (values >= 1e-3) {fwd:.2e}, max |Δgrad| / max |grad| {grad:.2e}")
     times = {k: ([], [], [], []) for k in mods}
-    for i in range(a.reps):
-        for k in (list(mods) if i % 2 == 0 else list(mods)[::-1]):
-            for lst, v in zip(times[k], once(mods[k], grad=not a.fwd_only)[:4]):
-                lst.append(v)
+    prof = {k: collections.defaultdict(list) for k in mods}
+    launch, sort = wp.launch, wp.utils.radix_sort_pairs
+    cur = {}
+
+    def timed(name, fn):
+        def run(*args, **kw):
+            t = time.thread_time()
+            try:
+                return fn(*args, **kw)
+            finally:
+                cur[name] = cur.get(name, 0.0) + time.thread_time() - t
+        return run
+
+    if a.profile:
+        wp.launch = lambda kernel, *args, **kw: timed(
+            kernel.key.split("__")[0] + (" (adjoint)" if kw.get("adjoint") else ""), launch)(kernel, *args, **kw)
+        wp.utils.radix_sort_pairs = timed("radix sorts", sort)
+    try:
+        for i in range(a.reps):
+            for k in (list(mods) if i % 2 == 0 else list(mods)[::-1]):
+                cur.clear()
+                for lst, v in zip(times[k], once(mods[k], grad=not a.fwd_only)[:4]):
+                    lst.append(v)
+                for name, v in cur.items():
+                    prof[k][name].append(v)
+    finally:
+        wp.launch, wp.utils.radix_sort_pairs = launch, sort
     print(f"{a.n} Gaussians / {a.res}², {a.threads} thread(s), extras {extras}, {a.reps} interleaved reps, "
           f"load {os.getloadavg()[0]:.1f}; CPU ms, median (scalar / this)")
     med = {k: [statistics.median(x) * 1e3 for x in v] for k, v in times.items()}
@@ -311,6 +351,14 @@ def main(argv=None) -> int:
     for k, v in med.items():
         cells = [f"{v[j]:.1f} ({med['scalar'][j] / v[j]:.2f}×)" for j in ((0, 2) if a.fwd_only else range(4))]
         print(f"| {k} | " + " | ".join(cells) + " |")
+    if a.profile:
+        names = sorted(prof["today"], key=lambda x: -statistics.median(prof["today"][x]))
+        print("\nCPU ms per kernel, median (per-launch thread CPU; sum over workers)\n")
+        print("| kernel | " + " | ".join(mods) + " |")
+        print("|---" * (len(mods) + 1) + "|")
+        for name in names:
+            print(f"| {name} | " + " | ".join(
+                f"{statistics.median(prof[k][name]) * 1e3:.2f}" if prof[k].get(name) else "—" for k in mods) + " |")
     return 0
 
 

@@ -662,6 +662,19 @@ def _exp8(x: vec8) -> vec8: ...
 def _div8(a: vec8, b: vec8) -> vec8: ...
 
 
+# a hint to the cache: the REC record of a Gaussian a few list entries ahead (the records are read in tile-list
+# order, i.e. at random; at 100 k Gaussians they live in L3, and the load's miss was ~10 % of the forward)
+_PREFETCH_SNIPPET = """
+__builtin_prefetch((const char*)rec.data + (size_t)i * sizeof(wp::vec_t<16, wp::float32>));
+return 0;
+"""
+PREFETCH_AHEAD = 4
+
+
+@wp.func_native(_PREFETCH_SNIPPET)
+def _prefetch_rec(rec: wp.array(dtype=vec16), i: int) -> int: ...
+
+
 @wp.func
 def _exp8_lanes(x: vec8) -> vec8:
     """Warp's exp per lane: the runs of a Gaussian whose cut-off lies beyond ``_exp8``'s domain
@@ -818,6 +831,8 @@ def composite(
                 n_done += c
             if n_done == n_pix:
                 break
+        if k + PREFETCH_AHEAD < end:
+            _prefetch_rec(rec, gauss_ids[k + PREFETCH_AHEAD])
         g = gauss_ids[k]
         rv = rec[g]
         mux = rv[0]
@@ -981,6 +996,8 @@ def composite_backward(
         last_max = wp.max(last_max, row_max)
     for kk in range(last_max - start):
         k = last_max - 1 - kk
+        if k - PREFETCH_AHEAD >= start:
+            _prefetch_rec(rec, gauss_ids[k - PREFETCH_AHEAD])
         g = gauss_ids[k]
         rv = rec[g]
         mux = rv[0]
