@@ -658,6 +658,43 @@ return r;
 def _exp8(x: vec8) -> vec8: ...
 
 
+# per-lane min and select as one vector instruction each (Warp's vec min tests NaNs in 4-lane halves; the
+# 0/1-mask blend m·a + (1 − m)·b costs four): a < b ? a : b is vminps' own rule, and with 0/1 masks and finite
+# a, b the select gives the blend's bytes
+_MIN8_SNIPPET = """
+typedef float v8f_t __attribute__((ext_vector_type(8)));
+v8f_t va, vb;
+__builtin_memcpy(&va, &a, sizeof(va));
+__builtin_memcpy(&vb, &b, sizeof(vb));
+va = va < vb ? va : vb;
+wp::vec_t<8, wp::float32> r;
+__builtin_memcpy(&r, &va, sizeof(va));
+return r;
+"""
+
+_SEL8_SNIPPET = """
+typedef float v8f_t __attribute__((ext_vector_type(8)));
+v8f_t vm, va, vb;
+__builtin_memcpy(&vm, &m, sizeof(vm));
+__builtin_memcpy(&va, &a, sizeof(va));
+__builtin_memcpy(&vb, &b, sizeof(vb));
+va = vm != 0.0f ? va : vb;
+wp::vec_t<8, wp::float32> r;
+__builtin_memcpy(&r, &va, sizeof(va));
+return r;
+"""
+
+
+@wp.func_native(_MIN8_SNIPPET)
+def _min8(a: vec8, b: vec8) -> vec8: ...
+
+
+@wp.func_native(_SEL8_SNIPPET)
+def _sel8(m: vec8, a: vec8, b: vec8) -> vec8:
+    """a where the 0/1 mask m is 1, else b."""
+    ...
+
+
 @wp.func_native(_DIV8_SNIPPET)
 def _div8(a: vec8, b: vec8) -> vec8: ...
 
@@ -673,6 +710,24 @@ PREFETCH_AHEAD = 4
 
 @wp.func_native(_PREFETCH_SNIPPET)
 def _prefetch_rec(rec: wp.array(dtype=vec16), i: int) -> int: ...
+
+
+# 1 when some lane of a run has dᵀQd <= thr, a live pixel (T >= 0, forward) and its box column (cm = 1): a run
+# without one is an exact no-op, so it is skipped before its exp (84 % of the 100 k scene's runs have one)
+_ANY8_SNIPPET = """
+typedef float v8f_t __attribute__((ext_vector_type(8)));
+typedef int v8i_t __attribute__((ext_vector_type(8)));
+v8f_t vm, vT, vc;
+__builtin_memcpy(&vm, &maha, sizeof(vm));
+__builtin_memcpy(&vT, &T, sizeof(vT));
+__builtin_memcpy(&vc, &cm, sizeof(vc));
+v8i_t k = (vm <= thr) & (vT >= 0.0f) & (vc != 0.0f);
+return __builtin_reduce_or(k) != 0;
+"""
+
+
+@wp.func_native(_ANY8_SNIPPET)
+def _any8(maha: vec8, thr: float, T: vec8, cm: vec8) -> int: ...
 
 
 @wp.func
@@ -874,14 +929,18 @@ def composite(
                     om = _occl_mask(om, zg, mesh_depth, py * width, x0 + h * LANES, x1)
                 T = Ts[idx]
                 maha = qa + qb * dy + qc
+                if _any8(maha, thr, T, cm) == 0:
+                    continue
                 x = -0.5 * maha
                 G = _exp8(x)
                 if thr > EXP8_MAX_THR:
                     G = _exp8_lanes(x)
                 alpha = wp.min(vec8(ALPHA_MAX), o * G)
                 nT = wp.cw_mul(T, vec8(1.0) - alpha)
-                ok = wp.cw_mul(wp.cw_mul(_step8(vec8(thr) - maha), _step8(alpha - vec8(ALPHA_MIN))),
-                               wp.cw_mul(_step8(T), wp.cw_mul(cm, om)))
+                # (no dᵀQd <= thr test: thr exceeds the 1/255 cut by TILE_MARGIN, so a lane beyond it has
+                # α < (1/255)·e^(-5e-4), below the α test by far more than the exp's error; EXP8_MIN's clamp
+                # gives α <= 1.05·e^(-5.6) < 1/255 for every cut within _exp8's domain)
+                ok = wp.cw_mul(_step8(alpha - vec8(ALPHA_MIN)), wp.cw_mul(_step8(T), wp.cw_mul(cm, om)))
                 stop = wp.cw_mul(ok, vec8(1.0) - _step8(nT - vec8(T_MIN)))
                 act = ok - stop
                 wv = wp.cw_mul(wp.cw_mul(alpha, T), act)
@@ -1043,16 +1102,18 @@ def composite_backward(
                 if occl != 0:
                     om = _occl_mask(om, z, mesh_depth, py * width, x0 + h * LANES, x1)
                 maha = qa + qb * dy + qc
+                lr = LR[idx] - kr1
+                if _any8(maha, thr, lr, cm) == 0:  # no lane the forward blended at k (its used range ends past k)
+                    continue
                 x = -0.5 * maha
                 G = _exp8(x)
                 if thr > EXP8_MAX_THR:
                     G = _exp8_lanes(x)
                 oG = o * G
                 alpha = wp.min(vec8(ALPHA_MAX), oG)
-                # counts iff the forward blended it: k below the pixel's used range, in the ellipse, α >= 1/255
-                valid = wp.cw_mul(wp.cw_mul(_step8(vec8(thr) - maha), _step8(alpha - vec8(ALPHA_MIN))),
-                                  wp.cw_mul(_step8(LR[idx] - kr1), wp.cw_mul(cm, om)))
-                inv = vec8(1.0) - valid
+                # counts iff the forward blended it: k below the pixel's used range, α >= 1/255 (hence in the
+                # ellipse: see ``composite``)
+                valid = wp.cw_mul(_step8(alpha - vec8(ALPHA_MIN)), wp.cw_mul(_step8(lr), wp.cw_mul(cm, om)))
                 one_minus = vec8(1.0) - alpha
                 rT = RT[idx]
                 T = _div8(rT, one_minus)
@@ -1066,6 +1127,7 @@ def composite_backward(
                     f = f + gzv * z
                 S = RS[idx]
                 v_a = wp.cw_mul(T, f) - _div8(S, one_minus)
+                inv = vec8(1.0) - valid
                 RS[idx] = wp.cw_mul(valid, S + wp.cw_mul(w, f)) + wp.cw_mul(inv, S)
                 RT[idx] = wp.cw_mul(valid, T) + wp.cw_mul(inv, rT)
                 wv = wp.cw_mul(w, valid)
