@@ -71,7 +71,7 @@ def level_surface(points: np.ndarray, field, *, n_bisect: int, n_outside: int = 
     return marching_tets(points, tets, values, field=field, n_bisect=n_bisect)
 
 
-@node("extract.delaunay", version="2", requires=("scipy", "warp-lang"))
+@node("extract.delaunay", version="3", requires=("scipy", "warp-lang"))
 def delaunay(
     gaussians: Gaussians,
     cameras: Cameras,

@@ -127,7 +127,7 @@ def optimise(points: np.ndarray, tets: np.ndarray, sdf0: np.ndarray, targets: np
     return DMTetResult(V * cell + c, F, losses)
 
 
-@node("extract.dmtet", version="2", requires=("torch", "scipy", "warp-lang"))
+@node("extract.dmtet", version="3", requires=("torch", "scipy", "warp-lang"))
 def dmtet(
     gaussians: Gaussians,
     cameras: Cameras,

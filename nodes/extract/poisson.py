@@ -85,7 +85,7 @@ def orient_by_visibility(points: np.ndarray, normals: np.ndarray, tol: np.ndarra
     return normals * sign[:, None]
 
 
-@node("extract.poisson", version="2", requires=("pymeshlab",), resources={"pymeshlab": 1})
+@node("extract.poisson", version="3", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def poisson(
     gaussians: Gaussians,
     cameras: Cameras,

@@ -18,7 +18,7 @@ from .views import check_gaussians, mesh_from, opacities, render_maps, scene_box
 FLAT_RATIO_MAX = 0.3  # surfels: median σ_min / σ_mid must be below this (2DGS disks have σ_min ~ 0)
 
 
-@node("extract.surfels", version="2", requires=("pymeshlab",), resources={"pymeshlab": 1})
+@node("extract.surfels", version="3", requires=("pymeshlab",), resources={"pymeshlab": 1})
 def surfels(
     gaussians: Gaussians,
     cameras: Cameras | None = None,

@@ -78,7 +78,7 @@ def fuse_to_mesh(depth, alpha, w2c, intrinsics, lo, hi, *, voxel: float, sdf_tru
     return V, F, vol
 
 
-@node("extract.tsdf", version="5", requires=("warp-lang", "scikit-image"))
+@node("extract.tsdf", version="6", requires=("warp-lang", "scikit-image"))
 def tsdf(
     gaussians: Gaussians,
     cameras: Cameras,

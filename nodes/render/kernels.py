@@ -18,7 +18,7 @@ Pipeline (one camera), all arrays on Warp's CPU device, sharing memory with torc
 
 Both compositing kernels work on runs of 8 pixels of a tile row at once (issue 19, "8-pixel runs" below):
 straight-line vec8 arithmetic that clang compiles to SIMD, the tile's per-pixel state in local matrices, and
-a polynomial exp (``_exp8``, max relative error 8.3e-7) in place of expf, 1.7× faster than the scalar
+a polynomial exp (``_exp8``, max relative error 9.7e-7) in place of expf, 1.7× faster than the scalar
 per-pixel loop of before (commit 884998e, ``benchmarks/support/raster_variants.py``).
 
 The scalar per-pair α ``_pair_alpha`` and the footprint ``_row_span`` serve the surfel kernels; the 3DGS
@@ -615,8 +615,10 @@ LANEF = wp.constant(vec8(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0))
 EXP8_MIN = wp.constant(-5.6)
 EXP8_MAX_THR = wp.constant(11.2)  # -2·EXP8_MIN
 
-# exp(x) on [-5.6, 0] as exp(x/4)⁴, exp(x/4) by a degree-7 Chebyshev fit around -0.701 (float32 max relative
-# error 8.3e-7 against float64 exp on the whole interval; Warp's expf: 1.9e-7). Native clang vector code,
+# exp(x) on [-5.6, 0] as exp(x/4)⁴, exp(x/4) by a degree-7 Chebyshev fit around -0.701, evaluated by Estrin's
+# scheme (pairs, then t², t⁴: 6 dependent steps where Horner's rule took 14; the runs' cost was that chain's
+# latency, and compositing got 1.15× faster; float32 max relative error 9.7e-7 against float64 exp on the whole
+# interval, Horner's 8.3e-7, Warp's expf 1.9e-7). Native clang vector code,
 # ``fp contract(off)`` so a CPU with or without FMA computes the same bytes.
 _EXP8_SNIPPET = """
 #pragma clang fp contract(off)
@@ -626,14 +628,15 @@ __builtin_memcpy(&v, &x, sizeof(v));
 v = __builtin_elementwise_max(v, (v8f_t)(-5.6f));
 v8f_t t = v * 0.25f;
 t = t - (-0.7009999752044678f);
-v8f_t p = (v8f_t)(9.978221351047978e-05f);
-p = p * t; p = p + 0.0007011958514340222f;
-p = p * t; p = p + 0.004133658949285746f;
-p = p * t; p = p + 0.02066662348806858f;
-p = p * t; p = p + 0.08268153667449951f;
-p = p * t; p = p + 0.24804484844207764f;
-p = p * t; p = p + 0.4960889518260956f;
-p = p * t; p = p + 0.4960889518260956f;
+v8f_t t2 = t * t;
+v8f_t t4 = t2 * t2;
+v8f_t a = t * 0.4960889518260956f; a = a + 0.4960889518260956f;
+v8f_t b = t * 0.08268153667449951f; b = b + 0.24804484844207764f;
+v8f_t c = t * 0.004133658949285746f; c = c + 0.02066662348806858f;
+v8f_t d = t * 9.978221351047978e-05f; d = d + 0.0007011958514340222f;
+a = a + b * t2;
+c = c + d * t2;
+v8f_t p = a + c * t4;
 p = p * p;
 p = p * p;
 wp::vec_t<8, wp::float32> r;
@@ -658,9 +661,8 @@ return r;
 def _exp8(x: vec8) -> vec8: ...
 
 
-# per-lane min and select as one vector instruction each (Warp's vec min tests NaNs in 4-lane halves; the
-# 0/1-mask blend m·a + (1 − m)·b costs four): a < b ? a : b is vminps' own rule, and with 0/1 masks and finite
-# a, b the select gives the blend's bytes
+# per-lane min as one vector instruction (Warp's vec min compiles to NaN tests and blends in 4-lane halves):
+# a < b ? a : b is vminps' own rule, Warp's min's too (the same bytes); forward compositing 1.09x
 _MIN8_SNIPPET = """
 typedef float v8f_t __attribute__((ext_vector_type(8)));
 v8f_t va, vb;
@@ -672,27 +674,13 @@ __builtin_memcpy(&r, &va, sizeof(va));
 return r;
 """
 
-_SEL8_SNIPPET = """
-typedef float v8f_t __attribute__((ext_vector_type(8)));
-v8f_t vm, va, vb;
-__builtin_memcpy(&vm, &m, sizeof(vm));
-__builtin_memcpy(&va, &a, sizeof(va));
-__builtin_memcpy(&vb, &b, sizeof(vb));
-va = vm != 0.0f ? va : vb;
-wp::vec_t<8, wp::float32> r;
-__builtin_memcpy(&r, &va, sizeof(va));
-return r;
-"""
+
 
 
 @wp.func_native(_MIN8_SNIPPET)
 def _min8(a: vec8, b: vec8) -> vec8: ...
 
 
-@wp.func_native(_SEL8_SNIPPET)
-def _sel8(m: vec8, a: vec8, b: vec8) -> vec8:
-    """a where the 0/1 mask m is 1, else b."""
-    ...
 
 
 @wp.func_native(_DIV8_SNIPPET)
@@ -935,7 +923,7 @@ def composite(
                 G = _exp8(x)
                 if thr > EXP8_MAX_THR:
                     G = _exp8_lanes(x)
-                alpha = wp.min(vec8(ALPHA_MAX), o * G)
+                alpha = _min8(vec8(ALPHA_MAX), o * G)
                 nT = wp.cw_mul(T, vec8(1.0) - alpha)
                 # (no dᵀQd <= thr test: thr exceeds the 1/255 cut by TILE_MARGIN, so a lane beyond it has
                 # α < (1/255)·e^(-5e-4), below the α test by far more than the exp's error; EXP8_MIN's clamp
@@ -1110,7 +1098,7 @@ def composite_backward(
                 if thr > EXP8_MAX_THR:
                     G = _exp8_lanes(x)
                 oG = o * G
-                alpha = wp.min(vec8(ALPHA_MAX), oG)
+                alpha = _min8(vec8(ALPHA_MAX), oG)
                 # counts iff the forward blended it: k below the pixel's used range, α >= 1/255 (hence in the
                 # ellipse: see ``composite``)
                 valid = wp.cw_mul(_step8(alpha - vec8(ALPHA_MIN)), wp.cw_mul(_step8(lr), wp.cw_mul(cm, om)))

@@ -95,7 +95,7 @@ def _render(gaussians: Gaussians, cameras: Cameras, where: str, *, background, s
                      part_id=bufs["part_id"], cameras=cameras, part_names=list(gaussians.part_names), extras=ex)
 
 
-@node("render.gaussians", version="2")  # v2: 8-pixel-run compositing (issue 19; last-digit bytes)
+@node("render.gaussians", version="3")  # v2: 8-pixel-run compositing (issue 19; last-digit bytes); v3: its exp by Estrin's scheme (wave 8)
 def render_gaussians(
     gaussians: Gaussians,
     cameras: Cameras,
@@ -120,7 +120,7 @@ def render_gaussians(
                    mode=mode, part_weights=part_weights, part_alpha=part_alpha, antialiased=antialiased)
 
 
-@node("render.hybrid", version="2")  # v2: 8-pixel-run compositing (issue 19)
+@node("render.hybrid", version="3")  # v2: 8-pixel-run compositing (issue 19); v3: its exp by Estrin's scheme
 def render_hybrid(
     gaussians: Gaussians,
     mesh: Mesh,
