@@ -700,6 +700,23 @@ PREFETCH_AHEAD = 4
 def _prefetch_rec(rec: wp.array(dtype=vec16), i: int) -> int: ...
 
 
+# the backward's adjoint entries of that Gaussian too (read, added to and written back at random: ~11 % of the
+# backward sat on their misses)
+_PREFETCH_ADJ_SNIPPET = """
+__builtin_prefetch((const char*)m.data + (size_t)i * sizeof(wp::vec_t<2, wp::float32>), 1);
+__builtin_prefetch((const char*)c.data + (size_t)i * sizeof(wp::vec_t<3, wp::float32>), 1);
+__builtin_prefetch((const char*)o.data + (size_t)i * sizeof(wp::float32), 1);
+__builtin_prefetch((const char*)col.data + (size_t)i * sizeof(wp::vec_t<3, wp::float32>), 1);
+__builtin_prefetch((const char*)z.data + (size_t)i * sizeof(wp::float32), 1);
+return 0;
+"""
+
+
+@wp.func_native(_PREFETCH_ADJ_SNIPPET)
+def _prefetch_adj(m: wp.array(dtype=wp.vec2), c: wp.array(dtype=wp.vec3), o: wp.array(dtype=float),
+                  col: wp.array(dtype=wp.vec3), z: wp.array(dtype=float), i: int) -> int: ...
+
+
 # 1 when some lane of a run has dᵀQd <= thr, a live pixel (T >= 0, forward) and its box column (cm = 1): a run
 # without one is an exact no-op, so it is skipped before its exp (84 % of the 100 k scene's runs have one)
 _ANY8_SNIPPET = """
@@ -1044,7 +1061,9 @@ def composite_backward(
     for kk in range(last_max - start):
         k = last_max - 1 - kk
         if k - PREFETCH_AHEAD >= start:
-            _prefetch_rec(rec, gauss_ids[k - PREFETCH_AHEAD])
+            ga = gauss_ids[k - PREFETCH_AHEAD]
+            _prefetch_rec(rec, ga)
+            _prefetch_adj(adj_mean2d, adj_conic, adj_opacity, adj_colors, adj_depth, ga)
         g = gauss_ids[k]
         rv = rec[g]
         mux = rv[0]
