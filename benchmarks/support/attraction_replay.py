@@ -1,9 +1,20 @@
-"""The mesh-attraction query on the demo's own point motion: the tracked query against the wave-6 bounded BVH search,
-in one process (issue 19). Records the means of ``--steps`` fit steps of ``fit_step.py``'s demo scene (20 k
-Gaussians on the gearbox, attraction 1.0), then replays them through two MeshDistance objects, one per path,
-timing each call's thread CPU (1 thread) and checking the answers against the unbounded BVH query.
+"""The mesh-attraction query on the demo's own point motion, three query paths in one process (issue 19).
 
-    python benchmarks/support/attraction_replay.py [--steps 100]
+Records the means the demo's fit asks about (graphs/bridge.yaml's ``fitted`` node with its own params, through
+``benchmarks/fit.py``'s ``_demo_inputs``: 20 k Gaussians on the gearbox's 34 k faces, Adam at lr 5e-4 of the
+extent, so means move 0.01–0.08 mm a step early and ~1e-4 mm late) in three windows of steps, then replays each
+window through a fresh MeshDistance per path, timing each call's thread CPU (1 thread) and checking every 10th
+call against the unbounded BVH query:
+
+- ``bounded``: the wave-6 query, a BVH search per point bounded by its last distance plus its move (TRACK off);
+- ``one face``: wave 7's tracked query, the nearest face alone, lapsed points refreshed by a BVH descent;
+- ``today``: the runner-up face tracked too, lapsed points refreshed from one box query.
+
+    python benchmarks/support/attraction_replay.py [--iterations 1000]
+
+Before this replay existed in this form, it recorded ``fit_step.py``'s scene, whose learning rate (1.6e-4 mm, not
+scaled by the extent) moved means ~100x less than the demo's fit does: it reported 145 BVH points a call where the
+demo's fit sends 1 700–8 300 with one tracked face.
 """
 
 from __future__ import annotations
@@ -20,20 +31,25 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-import fit_step  # noqa: E402  (benchmarks/fit_step.py: the demo scene and its step)
+import fit as fit_bench  # noqa: E402  (benchmarks/fit.py: the demo's fit inputs)
 
 from splatbridge.nodes.fit import attraction  # noqa: E402
 from splatbridge.nodes.fit.attraction import MeshDistance  # noqa: E402
+from splatbridge.nodes.fit.trainer import fit_gaussians  # noqa: E402
 from splatbridge.nodes.render import autograd as A  # noqa: E402
 
+WINDOWS = ((0, 100), (500, 560), (900, 960))  # calls replayed (fit steps - 1); the first 5 of each are warm-up
+PATHS = {"bounded": dict(TRACK=False, SECOND=False, BOX_REFRESH=False),
+         "one face": dict(TRACK=True, SECOND=False, BOX_REFRESH=False),
+         "today": dict(TRACK=True, SECOND=True, BOX_REFRESH=True)}
+WARM = 5
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, default=100)
-    args = ap.parse_args(argv)
+
+def _record(iterations: int):
+    """The points of every attraction query of the demo's fit (its first ``iterations`` steps)."""
     torch.set_num_threads(1)
-    A.set_threads(1)
-    init, cams, gt, mesh = fit_step._attraction_scene(dict(fit_step.ATTRACTION))
+    A.set_threads(2)
+    init, cams, gt, mesh, cfg, _ = fit_bench._demo_inputs(None)
     recorded = []
     closest = MeshDistance._closest
 
@@ -42,33 +58,50 @@ def main(argv=None) -> int:
         return closest(self, points, split)
 
     MeshDistance._closest = record
-    attraction.PREFETCH = False
-    step = fit_step._runner(init, cams, gt, fit_step._today, "before", mesh)
-    for _ in range(args.steps):
-        step()
-    MeshDistance._closest = closest
-    tracked, bounded = MeshDistance(mesh), MeshDistance(mesh)
-    cpu = {"tracked": [], "bounded": []}
-    asked, faces_off, bytes_off = [], 0, 0
-    for i, X in enumerate(recorded):
-        for name, md, on in (("tracked", tracked, True), ("bounded", bounded, False)):
-            attraction.TRACK = on
-            t = time.thread_time()
-            q, f = md.closest(X)
-            cpu[name].append(time.thread_time() - t)
-            if on:
-                qt, ft = q, f
-                asked.append(md.asked)
-        attraction.TRACK = True
-        qu, fu = bounded._query(X, np.full(len(X), bounded.max_dist, np.float32))
-        faces_off += int((ft != fu).sum())
-        bytes_off += int((qt != qu).any(1).sum())
-    warm = slice(5, None)  # the first calls query every point on both paths
-    t_tr, t_bd = (1e3 * float(np.mean(cpu[k][warm])) for k in ("tracked", "bounded"))
-    print(f"{args.steps} steps x {len(recorded[0])} means, {len(mesh.faces)} faces, 1 thread: tracked {t_tr:.2f} ms "
-          f"CPU a call, bounded BVH (wave 6) {t_bd:.2f} ms ({t_bd / t_tr:.1f}x); points sent to the BVH a call "
-          f"(median) {np.median(asked[warm]):.0f}; answers off the unbounded query: {faces_off} faces, {bytes_off} "
-          f"points' bytes, of {len(recorded) * len(recorded[0])}")
+    try:
+        fit_gaussians(init, cams, gt, mesh, cfg.model_copy(update={"iterations": iterations}))
+    finally:
+        MeshDistance._closest = closest
+    return recorded, mesh
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--iterations", type=int, default=WINDOWS[-1][1])
+    args = ap.parse_args(argv)
+    recorded, mesh = _record(args.iterations)
+    A.set_threads(1)
+    saved = {k: getattr(attraction, k) for k in PATHS["today"]}
+    reference = MeshDistance(mesh)
+    print(f"{len(recorded)} queries recorded, {len(mesh.faces)} faces; 1 thread, CPU ms per call (mean after "
+          f"{WARM} warm-up calls), points sent to the BVH / refreshed per call, answers off the unbounded query")
+    try:
+        for a, b in WINDOWS:
+            seq = recorded[a:b]
+            if len(seq) <= WARM:
+                continue
+            for name, flags in PATHS.items():
+                for k, v in flags.items():
+                    setattr(attraction, k, v)
+                md = MeshDistance(mesh)
+                cpu, asked, faces_off, d_off = [], [], 0, 0.0
+                for i, X in enumerate(seq):
+                    t = time.thread_time()
+                    q, f = md.closest(X)
+                    if i >= WARM:
+                        cpu.append(time.thread_time() - t)
+                        asked.append(md.asked)
+                    if i % 10 == 0:
+                        q0, f0 = reference._query(X, np.full(len(X), reference.max_dist, np.float32))
+                        faces_off += int((f0 != f).sum())
+                        d_off = max(d_off, float(np.abs(np.linalg.norm(X - q, axis=1)
+                                                        - np.linalg.norm(X - q0, axis=1)).max()))
+                print(f"  steps {a + 1}-{b} ({len(X)} means), {name:8s}: {1e3 * np.mean(cpu):6.2f} ms, "
+                      f"{np.mean(asked):6.0f} points to the BVH, {faces_off} of {len(seq[::10]) * len(X)} checked "
+                      f"answers on another face, max |d - d_BVH| {d_off:.1e}", flush=True)
+    finally:
+        for k, v in saved.items():
+            setattr(attraction, k, v)
     return 0
 
 

@@ -6,21 +6,25 @@ closest point q_i comes back as a constant, so torch's gradient of ``||m_i - q_i
 direction (m_i - q_i) / d_i, the gradient of the true distance field (envelope theorem: moving q along
 the surface does not change d to first order).
 
-Cost: the query ran once per step for every mean (20k on the gearbox's 34k faces: ~30 ms CPU unbounded, ~20 ms
-with a bounded search, as much as the rest of the step). Means move little per step (the demo's fit: ~1e-4 of a
-mm, and under 0.2 % of them change their nearest face in 10 steps), so the query tracks each point's face:
-- **A tracked face with a clearance (issue 19).** When a point is queried by the BVH, it also records the
-  clearance c: its distance to the nearest *other* face (every face within the nearest distance + ``reach`` has
-  its bounding box in a box query around the point; none: c = that radius). At a later step, after moving by δ
-  from that reference position, every other face is at least c − δ away (triangle inequality), so while the
-  distance d to the tracked face satisfies d + margin <= c − δ that face is still the nearest and the answer is
-  its closest point: one point-triangle test instead of a BVH descent. Otherwise the point is queried again
-  (searching only within d of the old face, which bounds the distance) and its face and clearance are
-  refreshed. On the demo's fit ~150 of 20 000 points a step go to the BVH (``asked``). The tracked face is
-  evaluated by the BVH's own per-face arithmetic (``FACE_QUERY_SNIPPET``, Warp's leaf test as native code), so
-  its (u, v) and closest point are the BVH's bytes. Measured against the unbounded query on the demo's fit
-  (100 steps x 20 000 points): the same face and bytes for all but 1 point, where the BVH's answer is itself
-  3e-6 farther than the tracked face by the same per-face arithmetic (the BVH missed the nearer face).
+Cost: the query ran once per step for every mean (20k on the gearbox's 34k faces: ~30 ms CPU unbounded, ~17 ms
+with a bounded search, as much as the rest of the step). So each point tracks its nearest faces:
+- **Tracked faces with a clearance (issue 19).** When a point is refreshed it records its nearest face, the
+  runner-up (the next nearest face) and the clearance c: its distance to the nearest face other than those two
+  (every face within a radius has its bounding box in a box query around the point; none: c = that radius). At a
+  later step, after moving by δ from that reference position, every other face is at least c − δ away (triangle
+  inequality), so while the nearer of the two tracked faces, at distance d, satisfies d + margin <= c − δ, it is
+  the nearest face and the answer is its closest point: two point-triangle tests instead of a BVH descent.
+  Otherwise the point is refreshed from one box query of radius d + margin + ``reach`` (``BOX_REFRESH``; a point
+  with no face yet takes a BVH query first). The runner-up matters: a mean just outside a convex edge (tooth tips,
+  rims) is equally near both faces of the edge, so one tracked face could never be certified; on the demo's fit
+  late steps sent 1 676 of 20 000 means a step to the BVH with one face and 43 with two. The demo's means move
+  0.01–0.08 mm a step early in the fit (Adam's steps are ~lr, 5e-4 of the 89 mm extent) and 1e-4 mm at the end;
+  measured on its recorded motion (``benchmarks/support/attraction_replay.py``), the query took 18 / 8.4 / 5.4 ms
+  CPU a call (steps 0–99 / 500–559 / 900–959) with one tracked face and a BVH refresh, 7.2 / 3.1 / 2.5 ms now.
+  Faces are evaluated by the BVH's own per-face arithmetic (``FACE_QUERY_SNIPPET``, Warp's leaf test as native
+  code): an answer on the face the unbounded BVH query returns has its bytes; an answer on another face only
+  happens at a tie (a point over the edge or vertex both faces share: the same distance to float32 rounding,
+  ~0.4 % of the demo's answers early in the fit), where the BVH's pick depends on its traversal order.
 - **Both threads.** The queries are independent: they are cut into the rasteriser's ranges and run on its pool.
 - **Beside the step (issue 19).** The query reads only the means, which do not change between the start of a
   step and its Adam update: ``prefetch`` starts it on a thread of its own when the step begins, as one launch,
@@ -64,8 +68,10 @@ float dist_sq = wp::length_sq(c - point);
 return wp::vec3(1.0f - v - w, v, dist_sq);
 """
 QUERIES_PER_THREAD = 2000  # below this many points one launch is cheaper than waking a second thread
-TRACK = True  # each point keeps its nearest face while a clearance certifies it (False: the wave-6 query, a BVH
+TRACK = True  # each point keeps its nearest faces while a clearance certifies them (False: the wave-6 query, a BVH
 # search per point bounded by its last distance plus its move; kept for the benchmarks' "before" path)
+BOX_REFRESH = True  # a tracked point that lapses is refreshed from one box query (False: BVH descent + box)
+SECOND = True  # also track each point's runner-up face (False: the nearest face alone, as in wave 7)
 CLEARANCE_REACH = 2e-3  # the clearance looks this share of the diagonal past the nearest face
 PREFETCH = True  # the trainer starts each step's query beside the render (False: the query runs inside the loss)
 _BACKGROUND: ThreadPoolExecutor | None = None  # the prefetch thread (one per process, started on first use)
@@ -110,47 +116,102 @@ def _kernel():
 
         @wp.kernel
         def tracked_closest(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3), max_dist: float,
-                            margin: float, reach: float, ref: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
-                            clear: wp.array(dtype=float), out_points: wp.array(dtype=wp.vec3),
-                            out_face: wp.array(dtype=wp.int32), asked: wp.array(dtype=wp.int32)):
+                            margin: float, reach: float, second: int, box_refresh: int, ref: wp.array(dtype=wp.vec3),
+                            face: wp.array(dtype=wp.int32), face2: wp.array(dtype=wp.int32), clear: wp.array(dtype=float),
+                            out_points: wp.array(dtype=wp.vec3), out_face: wp.array(dtype=wp.int32),
+                            asked: wp.array(dtype=wp.int32)):
             i = begin + wp.tid()
             p = points[i]
             f = face[i]
             bound = max_dist
             if f >= 0:
                 fq = face_query(mesh, f, p)
+                g2 = face2[i]
+                if g2 >= 0:  # the runner-up: the other face of an edge the point sits over, or across the nearest edge
+                    fq2 = face_query(mesh, g2, p)
+                    if fq2[2] < fq[2]:
+                        fq = fq2
+                        f = g2
                 d = wp.sqrt(fq[2])
-                # every other face was >= clear[i] from ref[i], so >= clear[i] - |p - ref[i]| from p
+                # every face but the tracked two was >= clear[i] from ref[i], so >= clear[i] - |p - ref[i]| from p
                 if d + margin <= clear[i] - wp.length(p - ref[i]):
                     out_points[i] = wp.mesh_eval_position(mesh, f, fq[0], fq[1])
                     out_face[i] = f
                     asked[i] = 0
                     return
-                bound = d + margin  # the last face bounds the distance: a short BVH search
+                bound = d + margin  # the tracked faces bound the distance: a short BVH search
             asked[i] = 1
-            hit = wp.mesh_query_point_no_sign(mesh, p, bound)
-            if not hit.result and bound < max_dist:  # a bound can only miss through float error: ask without it
-                hit = wp.mesh_query_point_no_sign(mesh, p, max_dist)
-            if not hit.result:
-                out_points[i] = p
-                out_face[i] = -1
-                face[i] = -1
-                return
-            g = hit.face
-            q = wp.mesh_eval_position(mesh, g, hit.u, hit.v)
-            d = wp.length(p - q)
-            # clearance: the distance from p to the nearest other face (every face within r of p has its box
-            # overlapping the query box; none of them: at least r)
-            r = d + reach
-            c = r
-            box = wp.mesh_query_aabb(mesh, p - wp.vec3(r), p + wp.vec3(r))
-            k = int(0)
-            while wp.mesh_query_next(box, k):
-                if k != g:
-                    c = wp.min(c, wp.sqrt(face_query(mesh, k, p)[2]))
+            g = int(-1)
+            c2 = float(0.0)
+            c3 = float(0.0)
+            k2 = int(-1)
+            bu = float(0.0)
+            bv = float(0.0)
+            if f >= 0 and box_refresh != 0:
+                # one box query of radius bound + reach lists every face within it (each has its box overlapping
+                # the query box); the nearest, the runner-up and the clearance past it all come from that list
+                rb = bound + reach
+                c1 = rb
+                c2 = rb
+                c3 = rb
+                box = wp.mesh_query_aabb(mesh, p - wp.vec3(rb), p + wp.vec3(rb))
+                k = int(0)
+                while wp.mesh_query_next(box, k):
+                    kq = face_query(mesh, k, p)
+                    dk = wp.sqrt(kq[2])
+                    if dk < c1:
+                        c3 = c2
+                        c2 = c1
+                        k2 = g
+                        c1 = dk
+                        g = k
+                        bu = kq[0]
+                        bv = kq[1]
+                    elif dk < c2:
+                        c3 = c2
+                        c2 = dk
+                        k2 = k
+                    elif dk < c3:
+                        c3 = dk
+            if g < 0:
+                hit = wp.mesh_query_point_no_sign(mesh, p, bound)
+                if not hit.result and bound < max_dist:  # a bound can only miss through float error: ask without it
+                    hit = wp.mesh_query_point_no_sign(mesh, p, max_dist)
+                if not hit.result:
+                    out_points[i] = p
+                    out_face[i] = -1
+                    face[i] = -1
+                    return
+                g = hit.face
+                bu = hit.u
+                bv = hit.v
+                d0 = wp.length(p - wp.mesh_eval_position(mesh, g, bu, bv))
+                # the runner-up face and the clearance past it: the distances from p to the nearest and the second
+                # nearest other face (every face within r of p has its box overlapping the query box; none: r)
+                r = d0 + reach
+                c2 = r
+                c3 = r
+                k2 = int(-1)
+                box = wp.mesh_query_aabb(mesh, p - wp.vec3(r), p + wp.vec3(r))
+                k = int(0)
+                while wp.mesh_query_next(box, k):
+                    if k != g:
+                        dk = wp.sqrt(face_query(mesh, k, p)[2])
+                        if dk < c2:
+                            c3 = c2
+                            c2 = dk
+                            k2 = k
+                        elif dk < c3:
+                            c3 = dk
+            q = wp.mesh_eval_position(mesh, g, bu, bv)
             ref[i] = p
             face[i] = g
-            clear[i] = c
+            if second != 0:
+                face2[i] = k2
+                clear[i] = c3
+            else:
+                face2[i] = -1
+                clear[i] = c2
             out_points[i] = q
             out_face[i] = g
 
@@ -270,8 +331,9 @@ class MeshDistance:
         if self._track is None or self._track[0].shape[0] != n:  # first call, or densified: no face known
             self._track = (wp.zeros(n, dtype=wp.vec3, device=self.device),
                            wp.full(n, -1, dtype=wp.int32, device=self.device),
+                           wp.full(n, -1, dtype=wp.int32, device=self.device),
                            wp.zeros(n, dtype=float, device=self.device))
-        ref, face, clear = self._track
+        ref, face, face2, clear = self._track
         p = wp.array(pts, dtype=wp.vec3, device=self.device)  # a copy: the caller's array may be the live means
         q = wp.empty(n, dtype=wp.vec3, device=self.device)
         f = wp.empty(n, dtype=wp.int32, device=self.device)
@@ -280,7 +342,7 @@ class MeshDistance:
 
         def run(a: int, b: int) -> None:
             wp.launch(_TRACKED, dim=b - a, inputs=[self.mesh.id, a, p, self.max_dist,
-                                                   self._cert_margin, self._reach, ref, face, clear],
+                                                   self._cert_margin, self._reach, int(SECOND), int(BOX_REFRESH), ref, face, face2, clear],
                       outputs=[q, f, asked], device=self.device)
 
         _run_split(run, n, split)

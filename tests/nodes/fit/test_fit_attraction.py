@@ -74,9 +74,9 @@ def test_attraction_keeps_gaussians_on_the_surface():
 
 def test_tracked_query_of_moving_points_equals_the_unbounded_query(monkeypatch):
     """Each point keeps its nearest face while its clearance certifies it; the answer must not change. The
-    points take steps of four sizes (tiny, a tenth of the size, jumps across the part) and the tracked answer has
-    the unbounded BVH query's faces and closest points bit for bit (the tracked face is evaluated by the BVH's own
-    per-face arithmetic), the same bytes on one and on two threads, and trimesh's distances."""
+    points take steps of four sizes (tiny, a tenth of the size, jumps across the part) and the tracked answer is
+    the unbounded BVH query's (same face: the same bytes, by the BVH's own per-face arithmetic; another face only
+    at a tie, the same distance), the same bytes on one and on two threads, and trimesh's distances."""
     from splatbridge.nodes.render import threads
 
     mesh = sphere_box_mesh()
@@ -92,9 +92,7 @@ def test_tracked_query_of_moving_points_equals_the_unbounded_query(monkeypatch):
             X = X + steps.normal(0, scale, X.shape).astype(np.float32)
             q, f = md.closest(X)
             run.append((q, f))
-            q_ref, f_ref = md._query(X, np.full(len(X), md.max_dist, np.float32))
-            np.testing.assert_array_equal(f, f_ref)
-            np.testing.assert_array_equal(q, q_ref)  # the BVH's own per-face arithmetic: the same bytes
+            _assert_unbounded_answer(md, X, q, f)
             _, d_ref, _ = trimesh.proximity.closest_point(tm, X)
             np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), d_ref, rtol=0, atol=2e-6)
         answers[n_threads] = run
@@ -122,22 +120,55 @@ def test_points_near_the_surface_keep_their_face_without_a_bvh_query():
         X += rng.normal(0, 1e-4, X.shape).astype(np.float32)  # in place, as the optimiser does
         q, f = md.closest(X)
         assert md.asked <= 0.05 * len(X), md.asked
-        _assert_unbounded_answer(md, X, q, f)
+        _assert_unbounded_answer(md, X, q, f, max_ties=0.01)  # on the surface few points sit over an edge
     X[:500] += rng.normal(0, 0.5, (500, 3)).astype(np.float32)
     q, f = md.closest(X)
     assert md.asked >= 450, md.asked
     _assert_unbounded_answer(md, X, q, f)
 
 
-def _assert_unbounded_answer(md, X, q, f):
+def _assert_unbounded_answer(md, X, q, f, max_ties=1.0):
+    """The unbounded BVH query's answer: where the face is the same, the same bytes (the BVH's own per-face
+    arithmetic); another face only where both are equally near (a point over the edge or vertex they share: the
+    same distance to float32 rounding), and at most ``max_ties`` of the points."""
     q_ref, f_ref = md._query(X, np.full(len(X), md.max_dist, np.float32))
-    np.testing.assert_array_equal(f, f_ref)
+    same = f == f_ref
+    np.testing.assert_array_equal(q[same], q_ref[same])
     np.testing.assert_allclose(np.linalg.norm(X - q, axis=1), np.linalg.norm(X - q_ref, axis=1), rtol=0, atol=1e-6)
+    assert (~same).mean() <= max_ties, f"{int((~same).sum())} of {len(X)} answers on another face"
+
+
+def test_points_over_an_edge_keep_both_faces_without_a_bvh_query(monkeypatch):
+    """A mean just outside a convex edge (a gear's tooth tip, a box's rim) is equally near both faces of the edge,
+    so one tracked face can never be certified: the runner-up face is tracked too (issue 19; in the demo's fit
+    1 676 of 20 000 means a step went to the BVH late in the fit without it, 43 with it)."""
+    from splatbridge.nodes.fit import attraction
+
+    tb = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    box = Mesh(np.asarray(tb.vertices, np.float64), np.asarray(tb.faces, np.int64))
+    rng = np.random.default_rng(2)
+    t = rng.uniform(-0.8, 0.8, 600)
+    off = rng.uniform(0.02, 0.2, (600, 1)) * np.array([[1.0, 1.0]]) / np.sqrt(2.0)
+    X = np.column_stack([1.0 + off[:, 0], 1.0 + off[:, 1], t]).astype(np.float32)  # outside the edge x = y = 1
+    asked = {}
+    for second in (True, False):
+        monkeypatch.setattr(attraction, "SECOND", second)
+        md = MeshDistance(box)
+        Y = X.copy()
+        md.closest(Y)
+        for _ in range(3):
+            Y += rng.normal(0, 1e-4, Y.shape).astype(np.float32)
+            q, f = md.closest(Y)
+            _assert_unbounded_answer(md, Y, q, f)  # every point is at a tie here
+            np.testing.assert_allclose(q[:, :2], 1.0, atol=1e-5)  # the closest point is on the edge
+        asked[second] = md.asked
+    assert asked[True] <= 0.02 * len(X) and asked[False] >= 0.9 * len(X), asked
 
 
 def test_prefetched_query_is_the_loss_query_run_beside_the_step(monkeypatch):
     """issue 19: the trainer starts each step's query with ``prefetch`` (one launch on the background thread)
-    and ``loss`` takes its answer: the same value and gradient bytes as a plain ``loss``, one query per step,
+    and ``loss`` takes its answer: the same value and gradient bytes as a plain ``loss`` (up to ties once a stale
+    prefetch gave the two another history), one query per step,
     not on the caller's thread. Means changed in place after the prefetch are queried again."""
     import threading
 
@@ -158,7 +189,11 @@ def test_prefetched_query_is_the_loss_query_run_beside_the_step(monkeypatch):
         (g,) = torch.autograd.grad(v, X)
         v_ref = ref.loss(X)
         (g_ref,) = torch.autograd.grad(v_ref, X)
-        assert torch.equal(v, v_ref) and torch.equal(g, g_ref), step
+        if step < 2:
+            assert torch.equal(v, v_ref) and torch.equal(g, g_ref), step
+        else:  # md's tracked faces now come from the stale prefetch: another history, the same answer up to ties
+            torch.testing.assert_close(v, v_ref, rtol=1e-6, atol=0)
+            torch.testing.assert_close(g, g_ref, rtol=0, atol=1e-4 * float(g_ref.abs().max()))
         with torch.no_grad():
             X += torch.from_numpy(rng.normal(0, 1e-3, (3000, 3)).astype(np.float32))
     main = threading.current_thread().name
