@@ -13,14 +13,15 @@ with a bounded search, as much as the rest of the step). So each point tracks it
   (every face within a radius has its bounding box in a box query around the point; none: c = that radius). At a
   later step, after moving by δ from that reference position, every other face is at least c − δ away (triangle
   inequality), so while the nearer of the two tracked faces, at distance d, satisfies d + margin <= c − δ, it is
-  the nearest face and the answer is its closest point: two point-triangle tests instead of a BVH descent.
+  the nearest face and the answer is its closest point: two point-triangle tests instead of a BVH descent (one,
+  while the nearest face alone is certified by the clearance past it, c1).
   Otherwise the point is refreshed from one box query of radius d + margin + ``reach`` (``BOX_REFRESH``; a point
   with no face yet takes a BVH query first). The runner-up matters: a mean just outside a convex edge (tooth tips,
   rims) is equally near both faces of the edge, so one tracked face could never be certified; on the demo's fit
   late steps sent 1 676 of 20 000 means a step to the BVH with one face and 43 with two. The demo's means move
   0.01–0.08 mm a step early in the fit (Adam's steps are ~lr, 5e-4 of the 89 mm extent) and 1e-4 mm at the end;
   measured on its recorded motion (``benchmarks/support/attraction_replay.py``), the query took 18 / 8.4 / 5.4 ms
-  CPU a call (steps 0–99 / 500–559 / 900–959) with one tracked face and a BVH refresh, 7.2 / 3.1 / 2.5 ms now.
+  CPU a call (steps 1–100 / 501–560 / 901–960) with one tracked face and a BVH refresh, 7.1 / 2.8 / 2.1 ms now.
   Faces are evaluated by the BVH's own per-face arithmetic (``FACE_QUERY_SNIPPET``, Warp's leaf test as native
   code): an answer on the face the unbounded BVH query returns has its bytes; an answer on another face only
   happens at a tie (a point over the edge or vertex both faces share: the same distance to float32 rounding,
@@ -117,7 +118,8 @@ def _kernel():
         @wp.kernel
         def tracked_closest(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3), max_dist: float,
                             margin: float, reach: float, second: int, box_refresh: int, ref: wp.array(dtype=wp.vec3),
-                            face: wp.array(dtype=wp.int32), face2: wp.array(dtype=wp.int32), clear: wp.array(dtype=float),
+                            face: wp.array(dtype=wp.int32), face2: wp.array(dtype=wp.int32),
+                            clear1: wp.array(dtype=float), clear: wp.array(dtype=float),
                             out_points: wp.array(dtype=wp.vec3), out_face: wp.array(dtype=wp.int32),
                             asked: wp.array(dtype=wp.int32)):
             i = begin + wp.tid()
@@ -126,15 +128,23 @@ def _kernel():
             bound = max_dist
             if f >= 0:
                 fq = face_query(mesh, f, p)
+                d = wp.sqrt(fq[2])
+                moved = wp.length(p - ref[i])
+                # every face but the nearest was >= clear1[i] from ref[i], so >= clear1[i] - moved from p
+                if d + margin <= clear1[i] - moved:
+                    out_points[i] = wp.mesh_eval_position(mesh, f, fq[0], fq[1])
+                    out_face[i] = f
+                    asked[i] = 0
+                    return
                 g2 = face2[i]
                 if g2 >= 0:  # the runner-up: the other face of an edge the point sits over, or across the nearest edge
                     fq2 = face_query(mesh, g2, p)
                     if fq2[2] < fq[2]:
                         fq = fq2
                         f = g2
-                d = wp.sqrt(fq[2])
-                # every face but the tracked two was >= clear[i] from ref[i], so >= clear[i] - |p - ref[i]| from p
-                if d + margin <= clear[i] - wp.length(p - ref[i]):
+                        d = wp.sqrt(fq[2])
+                # every face but the tracked two was >= clear[i] from ref[i], so >= clear[i] - moved from p
+                if d + margin <= clear[i] - moved:
                     out_points[i] = wp.mesh_eval_position(mesh, f, fq[0], fq[1])
                     out_face[i] = f
                     asked[i] = 0
@@ -206,6 +216,7 @@ def _kernel():
             q = wp.mesh_eval_position(mesh, g, bu, bv)
             ref[i] = p
             face[i] = g
+            clear1[i] = c2
             if second != 0:
                 face2[i] = k2
                 clear[i] = c3
@@ -324,16 +335,17 @@ class MeshDistance:
         return q, f
 
     def _tracked(self, pts: np.ndarray, split: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Closest points by the tracked query (module docstring): per point, its last nearest face while the
-        clearance certifies it, else a BVH query that refreshes the face and the clearance."""
+        """Closest points by the tracked query (module docstring): per point, its last nearest face (or runner-up)
+        while the clearance certifies it, else a box query that refreshes both faces and the clearances."""
         wp = self._wp
         n = len(pts)
         if self._track is None or self._track[0].shape[0] != n:  # first call, or densified: no face known
             self._track = (wp.zeros(n, dtype=wp.vec3, device=self.device),
                            wp.full(n, -1, dtype=wp.int32, device=self.device),
                            wp.full(n, -1, dtype=wp.int32, device=self.device),
+                           wp.zeros(n, dtype=float, device=self.device),
                            wp.zeros(n, dtype=float, device=self.device))
-        ref, face, face2, clear = self._track
+        ref, face, face2, clear1, clear = self._track
         p = wp.array(pts, dtype=wp.vec3, device=self.device)  # a copy: the caller's array may be the live means
         q = wp.empty(n, dtype=wp.vec3, device=self.device)
         f = wp.empty(n, dtype=wp.int32, device=self.device)
@@ -341,8 +353,8 @@ class MeshDistance:
         _loaded_kernel()
 
         def run(a: int, b: int) -> None:
-            wp.launch(_TRACKED, dim=b - a, inputs=[self.mesh.id, a, p, self.max_dist,
-                                                   self._cert_margin, self._reach, int(SECOND), int(BOX_REFRESH), ref, face, face2, clear],
+            wp.launch(_TRACKED, dim=b - a, inputs=[self.mesh.id, a, p, self.max_dist, self._cert_margin, self._reach,
+                                                   int(SECOND), int(BOX_REFRESH), ref, face, face2, clear1, clear],
                       outputs=[q, f, asked], device=self.device)
 
         _run_split(run, n, split)
