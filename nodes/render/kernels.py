@@ -675,12 +675,8 @@ return r;
 """
 
 
-
-
 @wp.func_native(_MIN8_SNIPPET)
 def _min8(a: vec8, b: vec8) -> vec8: ...
-
-
 
 
 @wp.func_native(_DIV8_SNIPPET)
@@ -963,10 +959,11 @@ def composite(
                     med = MED[idx]
                     # the first blended Gaussian whose new T is <= 0.5 (median 0: not reached yet)
                     MED[idx] = med + zg * wp.cw_mul(wp.cw_mul(act, _step8(vec8(0.5) - Ts[idx])), _step8(-med))
-                    bw = BW[idx]
-                    up = wp.cw_mul(act, vec8(1.0) - _step8(bw - wv))  # a strictly larger weight
-                    BW[idx] = wp.cw_mul(up, wv) + wp.cw_mul(vec8(1.0) - up, bw)
-                    PT[idx] = up * pgf + wp.cw_mul(vec8(1.0) - up, PT[idx])
+                    if has_part != 0:  # (without part ids the output is -1: no largest weight to track)
+                        bw = BW[idx]
+                        up = wp.cw_mul(act, vec8(1.0) - _step8(bw - wv))  # a strictly larger weight
+                        BW[idx] = wp.cw_mul(up, wv) + wp.cw_mul(vec8(1.0) - up, bw)
+                        PT[idx] = up * pgf + wp.cw_mul(vec8(1.0) - up, PT[idx])
                 if n_parts > 0:
                     for j in range(LANES):
                         w = wv[j]
