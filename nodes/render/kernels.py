@@ -376,7 +376,11 @@ def project_backward(
 @wp.func
 def _edge_min(a: float, b: float, c: float, fixed: float, lo: float, hi: float) -> float:
     """min over s in [lo, hi] of a f² + 2 b f s + c s² with f fixed (c > 0)."""
-    s = wp.clamp(-b * fixed / c, lo, hi)
+    s = -b * fixed / c
+    if s < lo:  # (wp.clamp's value, without its NaN tests: no input is NaN)
+        s = lo
+    if s > hi:
+        s = hi
     return a * fixed * fixed + 2.0 * b * fixed * s + c * s * s
 
 
@@ -420,7 +424,20 @@ def _tile_hit(mu: wp.vec2, q: wp.vec3, thr: float, tx: int, ty: int, width: int,
     x1 = float(wp.min(tx * TILE + TILE, width) - 1) + 0.5 - mu[0]
     y0 = float(ty * TILE) + 0.5 - mu[1]
     y1 = float(wp.min(ty * TILE + TILE, height) - 1) + 0.5 - mu[1]
-    return _rect_maha_min(q, x0, x1, y0, y1) <= thr
+    # _rect_maha_min(q, x0, x1, y0, y1) <= thr, edge by edge: the least of the four is <= thr iff one of them is,
+    # so the first such edge decides (the same tiles; most hits need one edge, not four divisions)
+    if x0 <= 0.0 and x1 >= 0.0 and y0 <= 0.0 and y1 >= 0.0:
+        return True
+    a = q[0]
+    b = q[1]
+    c = q[2]
+    if _edge_min(a, b, c, x0, y0, y1) <= thr:
+        return True
+    if _edge_min(a, b, c, x1, y0, y1) <= thr:
+        return True
+    if _edge_min(c, b, a, y0, x0, x1) <= thr:
+        return True
+    return _edge_min(c, b, a, y1, x0, x1) <= thr
 
 
 @wp.func
