@@ -79,15 +79,27 @@ def _attraction_scene(P):
     return init, cams, gt, mesh
 
 
+def _demo_lrs(init, mesh) -> dict:
+    """The learning rates the trainer starts the demo's fit with (``trainer._start`` on FitConfig's defaults, the
+    means' scaled by the scene extent): Adam moves each mean ~lr a step, 0.01-0.08 mm early in the demo's fit,
+    which is what the attraction query's tracked faces see (LRS moves means ~100x less)."""
+    from splatbridge.nodes.fit.trainer import FitConfig, _scene_extent
+
+    cfg = FitConfig()
+    return {"means": cfg.lr_means * _scene_extent(init, mesh), "log_scales": cfg.lr_log_scales,
+            "quats": cfg.lr_quats, "logit_opacities": cfg.lr_opacity, "sh_dc": cfg.lr_sh, "sh_rest": cfg.lr_sh / 20.0}
+
+
 def _runner(init, cams, gt, rast, path: str, mesh=None):
     """A closure doing one fit step on its own SplatModel; returns (fwd, bwd, opt) wall seconds and the
     process CPU seconds of the step. ``path`` "legacy": torch's per-op Adam and the autograd loss; "before":
     today's code with whole-matrix blur GEMMs and no attraction prefetch; "today": the trainer's step. With
     ``mesh``: + MESH_ATTRACTION x the mean distance to it (its own MeshDistance per path), as the trainer."""
-    model = SplatModel(init, 0, LRS, True)
+    lrs = _demo_lrs(init, mesh) if mesh is not None else LRS
+    model = SplatModel(init, 0, lrs, True)
     attract = MeshDistance(mesh) if mesh is not None else None
     if path == "legacy":
-        model.optimizer = torch.optim.Adam([{"params": [model.params[n]], "lr": LRS[n], "name": n} for n in GROUPS],
+        model.optimizer = torch.optim.Adam([{"params": [model.params[n]], "lr": lrs[n], "name": n} for n in GROUPS],
                                            lr=0.0, eps=1e-15)
     w2c = torch.tensor(cams.w2c, dtype=torch.float32)
     intr = torch.tensor(np.stack([cams.fx, cams.fy, cams.cx, cams.cy], 1), dtype=torch.float32)
@@ -358,7 +370,9 @@ def main(argv=None) -> int:
     scene = (f"the demo's gearbox mesh (`cad.tessellate` default tolerance), {len(init)} Gaussians, + "
              f"{MESH_ATTRACTION} × the mean distance of the means to it (`fit.attraction`, as graphs/bridge.yaml's "
              "`fitted`; legacy and before: the wave-6 bounded BVH search per point, queried inside the loss; today: "
-             "tracked faces (`attraction.TRACK`), prefetched)" if mesh is not None
+             "tracked faces, the nearest and the runner-up (`attraction.TRACK`, `SECOND`), prefetched); Adam at the "
+             "trainer's learning rates (means 5e-4 of the scene extent, as the demo's fit starts: means move "
+             "0.01-0.08 mm a step, the attraction query's hardest phase)" if mesh is not None
              else f"{len(init)} Gaussians (seed initialisation)")
     L = [f"## One fit step (benchmarks/fit_step.py{' --tiny' if args.tiny else ''}"
          f"{' --mesh-attraction' if args.mesh_attraction else ''})", "",
