@@ -635,8 +635,9 @@ EXP8_MAX_THR = wp.constant(11.2)  # -2·EXP8_MIN
 # exp(x) on [-5.6, 0] as exp(x/4)⁴, exp(x/4) by a degree-7 Chebyshev fit around -0.701, evaluated by Estrin's
 # scheme (pairs, then t², t⁴: 6 dependent steps where Horner's rule took 14; the runs' cost was that chain's
 # latency, and compositing got 1.15× faster; float32 max relative error 9.7e-7 against float64 exp on the whole
-# interval, Horner's 8.3e-7, Warp's expf 1.9e-7). Native clang vector code,
-# ``fp contract(off)`` so a CPU with or without FMA computes the same bytes.
+# interval, Horner's 8.3e-7, Warp's expf 1.9e-7); its multiply-adds are explicit fused ones (exactly rounded:
+# the same bytes with or without an FMA unit). Native clang vector code, ``fp contract(off)`` so the compiler
+# fuses nothing else.
 _EXP8_SNIPPET = """
 #pragma clang fp contract(off)
 typedef float v8f_t __attribute__((ext_vector_type(8)));
@@ -647,13 +648,13 @@ v8f_t t = v * 0.25f;
 t = t - (-0.7009999752044678f);
 v8f_t t2 = t * t;
 v8f_t t4 = t2 * t2;
-v8f_t a = t * 0.4960889518260956f; a = a + 0.4960889518260956f;
-v8f_t b = t * 0.08268153667449951f; b = b + 0.24804484844207764f;
-v8f_t c = t * 0.004133658949285746f; c = c + 0.02066662348806858f;
-v8f_t d = t * 9.978221351047978e-05f; d = d + 0.0007011958514340222f;
-a = a + b * t2;
-c = c + d * t2;
-v8f_t p = a + c * t4;
+v8f_t a = __builtin_elementwise_fma(t, (v8f_t)(0.4960889518260956f), (v8f_t)(0.4960889518260956f));
+v8f_t b = __builtin_elementwise_fma(t, (v8f_t)(0.08268153667449951f), (v8f_t)(0.24804484844207764f));
+v8f_t c = __builtin_elementwise_fma(t, (v8f_t)(0.004133658949285746f), (v8f_t)(0.02066662348806858f));
+v8f_t d = __builtin_elementwise_fma(t, (v8f_t)(9.978221351047978e-05f), (v8f_t)(0.0007011958514340222f));
+a = __builtin_elementwise_fma(b, t2, a);
+c = __builtin_elementwise_fma(d, t2, c);
+v8f_t p = __builtin_elementwise_fma(c, t4, a);
 p = p * p;
 p = p * p;
 wp::vec_t<8, wp::float32> r;
