@@ -19,7 +19,11 @@ Pipeline (one camera), all arrays on Warp's CPU device, sharing memory with torc
 Both compositing kernels work on runs of 8 pixels of a tile row at once (issue 19, "8-pixel runs" below):
 straight-line vec8 arithmetic that clang compiles to SIMD, the tile's per-pixel state in local matrices, and
 a polynomial exp (``_exp8``, max relative error 9.7e-7) in place of expf, 1.7× faster than the scalar
-per-pixel loop of before (commit 884998e, ``benchmarks/support/raster_variants.py``).
+per-pixel loop of before (commit 884998e, ``benchmarks/support/raster_variants.py``). Wave 8 (same file,
+``--base``): a run with no lane the pair can count at is skipped before its exp (``_any8``), the exp's
+polynomial is evaluated by Estrin's scheme (its dependency chain was the runs' cost), the REC records (and the
+backward's adjoint entries) of the Gaussians a few list entries ahead are prefetched, and the tile test stops at
+the first edge that decides it (benchmarks/results/raster.md, "wave 8").
 
 The scalar per-pair α ``_pair_alpha`` and the footprint ``_row_span`` serve the surfel kernels; the 3DGS
 runs evaluate dᵀQd = q0·dx² + 2·q1·dx·dy + q2·dy² (that float32 order) 8 lanes at a time, with ``_exp8`` for the exp.
