@@ -5,7 +5,12 @@ module), interleaved; CPU milliseconds (``time.process_time``) of the 100 k / 51
 the compositing launches' own CPU (``threads.last_thread_cpu``).
 
     python benchmarks/support/raster_variants.py [--threads 1] [--reps 11] [--fwd-only] [--no-extras]
-                                                 [--fit-scene] [VARIANT...]
+                                                 [--fit-scene] [--base COMMIT] [--profile] [VARIANT...]
+
+``--base COMMIT``: the baseline is ``nodes/render`` at COMMIT (default SCALAR_COMMIT) and ``today`` the tree's
+kernels.py with COMMIT's other modules (an A/B of uncommitted kernels, or of this wave against the last).
+``--profile``: CPU ms per kernel as well (every launch timed by its thread's CPU clock; use 1 thread). The
+tables give CPU ms of all threads, and the forward's and backward's wall ms.
 
 ``--fit-scene``: ``benchmarks/fit_step.py``'s scene (gearbox, 30 k seed Gaussians, 128², first view) in place
 of the 100 k / 512² one.
@@ -292,20 +297,21 @@ def main(argv=None) -> int:
 
     def once(m, grad=True):
         params = [s[k].clone().requires_grad_(grad) for k in RB.ARGS]
-        c0 = time.process_time()
+        c0, w0 = time.process_time(), time.perf_counter()
         out = m.rasterize(*params, w2c, Kt, a.res, a.res, extra_outputs=extras)
-        c1 = time.process_time()
+        c1, w1 = time.process_time(), time.perf_counter()
         comp = _thread_cpu(m, "composite")
-        comp_b = float("nan")
+        comp_b = w_b = float("nan")
         if grad:
             RB.backward(out, cot)
+            w_b = time.perf_counter() - w1
             comp_b = _thread_cpu(m, "composite_backward")
-        return c1 - c0, time.process_time() - c1, comp, comp_b, [p.grad for p in params], out
+        return (c1 - c0, time.process_time() - c1, comp, comp_b, w1 - w0, w_b), [p.grad for p in params], out
 
-    *_, g0, o0 = once(mods["scalar"])
+    _, g0, o0 = once(mods["scalar"])
     o0 = {x: v.detach() for x, v in o0.items()}
     for k, m in list(mods.items())[1:]:
-        *_, g, o = once(m)
+        _, g, o = once(m)
         o = {x: v.detach() for x, v in o.items()}
         keys = ("rgb", "alpha", "depth") + (("median_depth", "normal", "part_id") if extras else ())
         same_fwd = all(torch.equal(o[x], o0[x]) for x in keys)
@@ -314,7 +320,7 @@ def main(argv=None) -> int:
         grad = max(float((x - y).abs().max() / y.abs().max()) for x, y in zip(g, g0))
         print(f"{k}: same bytes as scalar: {same} (outputs {', '.join(keys)}: {same_fwd}); max |Δrgb| {float((o['rgb'] - o0['rgb']).abs().max()):.2e}, "
               f"max relative rgb/alpha difference (values >= 1e-3) {fwd:.2e}, max |Δgrad| / max |grad| {grad:.2e}")
-    times = {k: ([], [], [], []) for k in mods}
+    times = {k: ([], [], [], [], [], []) for k in mods}
     prof = {k: collections.defaultdict(list) for k in mods}
     launch, sort = wp.launch, wp.utils.radix_sort_pairs
     cur = {}
@@ -336,20 +342,21 @@ def main(argv=None) -> int:
         for i in range(a.reps):
             for k in (list(mods) if i % 2 == 0 else list(mods)[::-1]):
                 cur.clear()
-                for lst, v in zip(times[k], once(mods[k], grad=not a.fwd_only)[:4]):
+                for lst, v in zip(times[k], once(mods[k], grad=not a.fwd_only)[0]):
                     lst.append(v)
                 for name, v in cur.items():
                     prof[k][name].append(v)
     finally:
         wp.launch, wp.utils.radix_sort_pairs = launch, sort
     print(f"{a.n} Gaussians / {a.res}², {a.threads} thread(s), extras {extras}, {a.reps} interleaved reps, "
-          f"load {os.getloadavg()[0]:.1f}; CPU ms, median (scalar / this)")
+          f"load {os.getloadavg()[0]:.1f}; CPU ms (all threads; the last two columns wall ms), median (base / this)")
     med = {k: [statistics.median(x) * 1e3 for x in v] for k, v in times.items()}
-    cols = ("fwd", "bwd", "composite", "composite_backward")
-    print("| kernels | " + " | ".join(cols[:1] + cols[2:3] if a.fwd_only else cols) + " |")
-    print("|---" * (3 if a.fwd_only else 5) + "|")
+    cols = ("fwd", "bwd", "composite", "composite_backward", "fwd wall", "bwd wall")
+    sel = (0, 2, 4) if a.fwd_only else range(6)
+    print("| kernels | " + " | ".join(cols[j] for j in sel) + " |")
+    print("|---" * (len(sel) + 1) + "|")
     for k, v in med.items():
-        cells = [f"{v[j]:.1f} ({med['scalar'][j] / v[j]:.2f}×)" for j in ((0, 2) if a.fwd_only else range(4))]
+        cells = [f"{v[j]:.1f} ({med['scalar'][j] / v[j]:.2f}×)" for j in sel]
         print(f"| {k} | " + " | ".join(cells) + " |")
     if a.profile:
         names = sorted(prof["today"], key=lambda x: -statistics.median(prof["today"][x]))
