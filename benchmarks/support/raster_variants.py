@@ -264,6 +264,8 @@ def main(argv=None) -> int:
                     help="the baseline's commit (all of nodes/render from it; default: the wave-5 scalar kernels); "
                          "e.g. HEAD for an A/B of the tree's uncommitted kernels.py against the last commit (then "
                          "'today' is the tree's kernels.py with the base commit's other modules)")
+    ap.add_argument("--today", default=None,
+                    help="with --base: 'today' is kernels.py at this commit instead of the tree's (A/B of two commits)")
     ap.add_argument("--profile", action="store_true",
                     help="also CPU ms per kernel (every launch timed by its thread's CPU clock; use --threads 1)")
     a = ap.parse_args(argv)
@@ -271,7 +273,7 @@ def main(argv=None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="raster_variants_"))
     sys.path.insert(0, str(tmp))
     scalar = _git_text(a.base, "kernels.py")
-    today = (ROOT / "nodes/render/kernels.py").read_text()
+    today = (ROOT / "nodes/render/kernels.py").read_text() if a.today is None else _git_text(a.today, "kernels.py")
     mods = {"scalar": load("scalar", scalar, tmp, a.base), "today": load("today", today, tmp, None if a.base == SCALAR_COMMIT else a.base)}
     for v in a.variants:
         mods[v] = load(v, variant_text(v, scalar, today), tmp, None if v in TODAY_VARIANTS else SCALAR_COMMIT)
