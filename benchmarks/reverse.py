@@ -374,22 +374,44 @@ def _cad_face_type(face: dict) -> str:
     return t
 
 
-def score_brep_against_cad(b, mesh, tau: float, n: int = 200000, seed: int = 7) -> dict:
+# the nearest B-rep face of a CAD point: exact (the closest of the triangles of its EXACT_CANDIDATES nearest B-rep
+# samples, point-to-triangle) or, EXACT_NEAREST False, the face of the nearest sample (wave 7 and before: 200 000
+# samples lie ~0.2 mm apart on the gearbox, so a CAD point within ~0.1-0.2 mm of a face's edge took the
+# neighbour's type about half the time: on the CAD tessellation, 2.5x the errors in the 1.2 mm next to each cap)
+EXACT_NEAREST = True
+EXACT_CANDIDATES = 16
+
+
+def score_brep_against_cad(b, mesh, tau: float, n: int = 200000, seed: int = 7, exact: bool | None = None) -> dict:
     """CAD-area coverage (share of area-uniform CAD points within tau of the B-rep) and area-weighted face-type
     accuracy (share whose nearest B-rep face, within tau, has the CAD face's type), overall and per CAD part."""
     from scipy.spatial import cKDTree
 
+    from splatbridge.nodes._triangles import closest_on_triangles
     from splatbridge.nodes.evaluate.primitive_metrics import _tri_samples
     from splatbridge.nodes.report.colouring import brep_mesh
 
+    exact = EXACT_NEAREST if exact is None else exact
     bm = brep_mesh(b.shape, relative_tolerance=2e-4)
     P, f = _tri_samples(bm.vertices[bm.faces], n, seed)
-    ptype = np.array([bm.cad_faces[i]["type"] for i in bm.face_cad_id[f]])
     Q, fc = _tri_samples(mesh.vertices[mesh.faces], n // 4, seed + 1)
     ctype = np.array([_cad_face_type(mesh.cad_faces[i]) if i >= 0 else "none" for i in mesh.face_cad_id[fc]])
-    d, j = cKDTree(P).query(Q)
+    if exact:  # candidates: the triangles of the nearest samples and of the nearest triangle centroids
+        T = bm.vertices[bm.faces]
+        pts = np.concatenate([P, T.mean(1)])
+        fid = np.concatenate([f, np.arange(len(T))])
+        _, jj = cKDTree(pts).query(Q, k=EXACT_CANDIDATES)
+        tri = fid[jj]
+        C = closest_on_triangles(Q[:, None, :], T[tri, 0], T[tri, 1], T[tri, 2])
+        dd = np.linalg.norm(C - Q[:, None, :], axis=-1)
+        k = np.argmin(dd, 1)
+        d, ftri = dd[np.arange(len(Q)), k], tri[np.arange(len(Q)), k]
+    else:
+        d, j = cKDTree(P).query(Q)
+        ftri = f[j]
+    ptype = np.array([bm.cad_faces[i]["type"] for i in bm.face_cad_id[ftri]])
     cov = d < tau
-    ok = cov & (ptype[j] == ctype)
+    ok = cov & (ptype == ctype)
     out = {"coverage": float(cov.mean()), "type_accuracy": float(ok.mean()), "parts": {}, "by_type": {}}
     part = mesh.face_part[fc]
     for k in np.unique(part):

@@ -17,7 +17,10 @@ Per part (the mesh's part ids; connected components when it has one part):
    an involute flank from an arc (a 20°-involute gear flank of module 2 lies within 0.024 mm of its best
    circle), so an arc is kept only when it is *anchored*: it spans at least ``min_arc_span_deg``, or it fits
    (within the tolerance) a circle about the centre of an anchored arc of the same part (tip and root arcs
-   about a bore). Unanchored arcs join the free-form runs, which become B-spline edges.
+   about a bore). Unanchored arcs join the free-form runs, which become B-spline edges. A line concentric with
+   an anchor within the tolerance and the noise is an arc about it. A free-form run's straight end stretch
+   becomes a line of its own where the curvature starts at its end (``split_line_ends``: a gear's radial flank
+   below the base circle, tangent to the involute).
 4. **Solid.** Edges meet at shared junction points (curve intersections, or projections), the outer wire
    and the hole wires make a planar face, extruded between the cap heights: a closed solid by construction.
    Extruded B-spline edges give surfaces of linear extrusion, converted to B-spline surfaces
@@ -493,7 +496,7 @@ def _arc_span(Q: np.ndarray, c: np.ndarray) -> float:
 ANCHOR_SPAN_DEG = 300.0
 
 
-def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span: float):
+def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span: float, line_rms: float = math.inf):
     """Keep an arc when it spans >= min_span (rad) or fits, within tol, a circle about the centre of a circle
     of the part (a loop that is one circle, or an arc of at least ANCHOR_SPAN_DEG: a bore, a rim), refit about
     it; other arcs become free-form. Adjacent free runs are merged. In place. (Anchors are whole circles only:
@@ -519,10 +522,16 @@ def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span
                 continue
             Q = Pc[r["idx"][0]:r["idx"][1] + 1]
             # a short line tangent to a circle about an anchor fits both (a ring gear's 1.4 mm tip lies 0.005 mm
-            # from its chord): the concentric arc wins when it fits at least as well
+            # from its chord): the concentric arc wins when it fits at least as well, or within the tolerance and
+            # the noise as a line must (v5: a 1.1-1.3 mm tip arc of the CAD gearbox lay 0.009 mm from its
+            # concentric circle and 0.008 mm from its chord, pixel noise, and was a plane)
             lim = tol if r["kind"] == "arc" else r["err"]
             for c in centres:
                 prm, err = fit_circle(Q, c)
+                if r["kind"] == "line" and err > lim and err <= tol and np.isfinite(line_rms):
+                    res = np.abs(np.linalg.norm(Q - prm[0], axis=1) - prm[1])
+                    if float(np.sqrt(np.mean(res[res <= err] ** 2))) <= line_rms:
+                        lim = err
                 if err <= lim:
                     r["kind"], r["params"], r["err"], r["anchored"] = "arc", prm, err, "concentric"
                     break
@@ -536,6 +545,126 @@ def anchor_arcs(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_span
             else:
                 merged.append(r)
         runs[:] = merged  # a free run ending the loop and one starting it stay two B-splines (they meet at a point)
+
+
+def _line_prefix(Q: np.ndarray, tol: float, rmax: float, line_rms: float, min_pts: int) -> int:
+    """The largest j >= min_pts such that Q[0..j] is a line (within tol and line_rms, and no arc that fits it
+    clearly better, as _fit_run, and bows off the chord by LINE_BOW tolerances), 0 when there is none: the
+    first such j up to 3 min_pts (a few points of a rounded corner at the start can make the shortest prefixes
+    an arc), then doubling and bisection."""
+    def line(j):
+        q = Q[:j + 1]
+        _, le, lr, lt = fit_line(q, rms=True)
+        if le > tol or lt > line_rms:
+            return False
+        cp, ce = fit_circle(q)
+        if cp is None:
+            return True
+        cr = float(np.sqrt(np.mean((np.linalg.norm(q - cp[0], axis=1) - cp[1]) ** 2)))
+        better = lr > LINE_RMS_RATIO * cr or le > 2 * ce + 0.25 * tol  # _fit_run's "the arc fits clearly better"
+        chord = float(np.linalg.norm(q[-1] - q[0]))
+        return not (better and chord * chord / (8 * cp[1]) >= LINE_BOW * tol)  # ... and bows off the chord
+
+    n = len(Q) - 1
+    lo = next((j for j in range(min_pts, min(n, 3 * min_pts) + 1) if line(j)), 0)
+    if not lo:
+        return 0
+    hi, g = None, lo  # from the first line on: doubling, then bisection (as _grow)
+    while lo < n:
+        j = min(lo + g, n)
+        if not line(j):
+            hi = j
+            break
+        lo, g = j, 2 * g
+    while hi is not None and hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if line(mid) else (lo, mid)
+    return lo
+
+
+SPLIT_LINE_ENDS = True
+CONCENTRIC_LINES = True
+# a straight stretch at the end of a free-form run is a line of its own when a line then an arc explain it and
+# the rest next to it (a window twice its length) with an RMS this many times smaller than one arc does: the
+# curvature starts where the stretch ends. A smooth curve whose curvature is small near an end (an involute
+# flank towards its tip) is straight there within the noise too, but one arc follows it as well: it stays
+# free-form
+SPLIT_RMS_RATIO = 2.0
+# ... and when the rest's curvature right after it (a circle over as long a stretch), continued over the stretch's
+# length, would put the stretch this many tolerances off its chord (an involute near its tip: radius 7-10 mm, a
+# 0.6 mm stretch 0.005 mm; the involute just past the base circle: radius ~3 mm, a 1.4 mm radial flank 0.08 mm)
+SPLIT_SAGITTA = 0.25
+# ... and when that curvature's radius is at least this many fit tolerances: a bend within a few tolerances (the
+# surface's own scatter about its profile) is the extraction's smoothing, not a feature (the bridge's TSDF mesh
+# rounds every tooth corner at R 0.4-3 mm, 1-9 tolerances; split there, its straight-looking flanks became
+# planes: type accuracy 0.667 -> 0.661. The CAD gearboxes' involutes bend at R 2-4 mm past the base circle,
+# 20-36 tolerances)
+SPLIT_MIN_RADIUS = 10.0
+# a prefix of a free-form run is a line unless an arc fits it clearly better (as _fit_run) and bows off its chord
+# by at least this many tolerances: on an exact profile a circle of a huge radius fits the raster's own error
+# 1.25x better than the line (a 5 mm straight stretch: 0.0004 mm either way)
+LINE_BOW = 0.05
+
+
+def split_line_ends(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_len: float, rmax: float,
+                    line_rms: float):
+    """Give a free-form run's straight end stretches (at least min_len, a line within tol and line_rms) to lines
+    of their own, when the run's curvature next to the stretch would bow it by SPLIT_SAGITTA tolerances over
+    its length. A radial flank below a gear's base circle meets the involute tangent (G1): region growing from
+    the corner fits both as one gently curved run, which the span rule then leaves free-form. The rest of the
+    run stays free-form and keeps at least min_len. In place."""
+    for P, runs in loops:
+        Pc = np.r_[P, P[:1]]
+        step = float(np.median(np.linalg.norm(np.diff(Pc, axis=0), axis=1)))
+        min_pts = max(4, int(math.ceil(min_len / max(step, 1e-300))))
+
+        def straight_end(Q):  # points of Q's straight start stretch, or 0
+            a = _line_prefix(Q, tol, rmax, line_rms, min_pts)
+            if not a or len(Q) - 1 - a < min_pts:
+                return 0
+            # the window: the stretch and as much of the rest again (at least min_len). One arc over it (the
+            # same smooth curve: an involute towards its tip is straight within the noise there too) against a
+            # line up to j and an arc after it, at the j leaving the least squared residual (the longest prefix
+            # overshoots into the curve by what the tolerance allows)
+            e = min(len(Q) - 1, a + max(a, min_pts))
+            cw, _ = fit_circle(Q[:e + 1])
+            one = float(np.sum((np.linalg.norm(Q[:e + 1] - cw[0], axis=1) - cw[1]) ** 2)) if cw is not None else math.inf
+            def sse(j):
+                o, t = fit_line(Q[:j + 1])[0]
+                sl = float(np.sum(((Q[:j + 1] - o) @ np.array([-t[1], t[0]])) ** 2))
+                cq, _ = fit_circle(Q[j:e + 1])
+                return sl + (float(np.sum((np.linalg.norm(Q[j:e + 1] - cq[0], axis=1) - cq[1]) ** 2)) if cq is not None else math.inf)
+            stride = max(1, (a - min_pts) // 8)  # every stride-th j, then each j within a stride of the best
+            best, arg = min((sse(j), j) for j in range(min_pts, a + 1, stride))
+            best, arg = min([(best, arg)] + [(sse(j), j) for j in range(max(min_pts, arg - stride + 1), min(a, arg + stride - 1) + 1) if j != arg])
+            if one < SPLIT_RMS_RATIO ** 2 * best:
+                return 0
+            # and the curve after it bends enough that the stretch, were it the same curve, would have shown it
+            cq, _ = fit_circle(Q[arg:min(len(Q) - 1, arg + max(arg, min_pts)) + 1])
+            L = float(np.linalg.norm(np.diff(Q[:arg + 1], axis=0), axis=1).sum())
+            if cq is None or cq[1] < SPLIT_MIN_RADIUS * tol:  # the extraction's own rounding is no evidence
+                return 0
+            return arg if L * L / (8 * cq[1]) >= SPLIT_SAGITTA * tol else 0
+
+        out = []
+        for r in runs:
+            if r["kind"] != "free":
+                out.append(r)
+                continue
+            i0, i1 = r["idx"]
+            head = tail = None
+            a = straight_end(Pc[i0:i1 + 1])
+            if a:
+                prm, err = fit_line(Pc[i0:i0 + a + 1])
+                head = {"kind": "line", "idx": (i0, i0 + a), "params": prm, "err": err, "split": "start"}
+                i0 += a
+            b = straight_end(Pc[i0:i1 + 1][::-1])
+            if b:
+                prm, err = fit_line(Pc[i1 - b:i1 + 1])
+                tail = {"kind": "line", "idx": (i1 - b, i1), "params": prm, "err": err, "split": "end"}
+                i1 -= b
+            out += [q for q in (head, {**r, "idx": (i0, i1)}, tail) if q is not None]
+        runs[:] = out
 
 
 # ------------------------------------------------------------------------------------ junctions and edges
@@ -796,7 +925,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="4", requires=("build123d",))
+@node("reverse.prisms", version="5", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,
@@ -884,6 +1013,7 @@ def prisms(
             nested = nest_loops(field_loops(fmed, lo, pxp), min_area=(10 * pxp) ** 2) or nested
             info["profile_noise"] = round(noise, 5)
         line_rms = max(LINE_RMS_NOISE * noise, LINE_RMS_FLOOR * pxp) if np.isfinite(noise) else math.inf
+        info["line_rms"] = line_rms
         # a prism's surface is its side (on the profile, between the caps) and its caps (at the two heights,
         # inside the profile): the share of the part's area that is either
         allp = np.concatenate([L for o_, hs in nested for L in [o_, *hs]])
@@ -911,7 +1041,10 @@ def prisms(
         for factor in TOL_RETRIES:  # a noisy profile can give self-touching wires: retry coarser
             t_ = ftol * factor
             segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms * factor) for L in [outer, *holes]] for outer, holes in nested]
-            anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg))
+            anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg),
+                        line_rms * factor if CONCENTRIC_LINES else math.inf)
+            if SPLIT_LINE_ENDS:
+                split_line_ends([lr for grp in segd for lr in grp], t_, 4 * t_, 50 * diag, line_rms * factor)
             edges: dict[str, int] = {}
             solids = []
             try:

@@ -30,8 +30,10 @@ def test_small_gear_is_one_closed_solid_with_bspline_flanks():
     assert p["area"] == pytest.approx(gear.area, rel=0.01)
     st = p["surface_types"]
     assert st.get("bspline", 0) == 2 * z  # every involute flank one B-spline face
-    assert st.get("plane", 0) >= 2  # the caps (and the short radial flanks below the base circle)
-    assert st.get("cylinder", 0) >= z + 1  # tips (concentric with the bore) and the bore
+    # the caps and every short radial flank below the base circle (1.8 mm, G1 into the involute: v4 left them
+    # in the B-spline flank, 2 planes), and no stretch of involute near the tip taken for a plane
+    assert st.get("plane", 0) == 2 + 2 * z
+    assert st.get("cylinder", 0) == 2 * z + 1  # tips and roots (concentric with the bore) and the bore
     assert "extrusion" not in st and "other" not in st
     assert p["heights"] == pytest.approx([0.0, w], abs=1e-6)
     assert abs(abs(p["axis"][2]) - 1) < 1e-9
@@ -144,3 +146,29 @@ def test_a_run_that_is_neither_line_nor_arc_within_the_noise_is_free_form():
     assert _fit_run(wiggle, 0.3, 1e3)[0] == "line"  # the tolerance alone
     assert _fit_run(wiggle, 0.3, 1e3, line_rms=0.03) is None
     assert _fit_run(straight, 0.3, 1e3, line_rms=0.03)[0] == "line"
+
+
+def test_straight_stretch_joined_tangent_to_a_curve_is_a_plane():
+    """A profile whose right side rises straight for 5 mm, then, tangent to it (G1), bends along a 50° arc of
+    radius 6 (under the 60° span rule: free-form): region growing fits the stretch and the arc as one gently
+    curved run, which the span rule leaves free-form (v4: 5 planes, the stretch lost to the B-spline). The
+    stretch is its own plane (5 x 5 mm, normal +x) and the arc one B-spline face."""
+    import math
+
+    def v(x, y):
+        return bd.Vector(x, y, 0)
+
+    a = math.radians(50)
+    end = v(14 + 6 * math.cos(a), 5 + 6 * math.sin(a))
+    edges = [bd.Edge.make_line(v(0, 0), v(20, 0)), bd.Edge.make_line(v(20, 0), v(20, 5)),
+             bd.Edge.make_three_point_arc(v(20, 5), v(14 + 6 * math.cos(a / 2), 5 + 6 * math.sin(a / 2)), end),
+             bd.Edge.make_line(end, v(0, 13)), bd.Edge.make_line(v(0, 13), v(0, 0))]
+    solid = bd.extrude(bd.Face(bd.Wire(edges)), 5.0).solids()[0]
+    b = prisms(_mesh([solid], ["p"]), pixel=PIXEL)
+    p, = b.info["parts"]
+    assert p["built"] and p["is_valid"] and p["closed"]
+    assert p["surface_types"] == {"bspline": 1, "plane": 6}, p["surface_types"]
+    assert p["volume"] == pytest.approx(solid.volume, rel=0.005)
+    right = [f for f in b.shape.faces() if f.geom_type == bd.GeomType.PLANE and f.normal_at().X > 0.99]
+    assert len(right) == 1 and right[0].area == pytest.approx(25.0, rel=0.05), [f.area for f in right]
+    assert right[0].bounding_box().max.Y == pytest.approx(5.0, abs=0.25)  # it ends where the arc starts
