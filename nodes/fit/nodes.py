@@ -18,8 +18,9 @@ from .trainer import FitConfig, fit_gaussians
 # some image sizes, the same bytes at 48²-128²); v5: tracked mesh-attraction faces (the BVH's bytes except where
 # the BVH misses a nearer face, ~1 answer in 10⁶); v6: the runner-up face tracked too and lapsed points refreshed
 # from one box query (the unbounded BVH's answer up to ties between equally near faces); v7: the rasteriser's
-# compositing exp by Estrin's scheme with fused multiply-adds (render.gaussians v3; last digits)
-@node("fit.gaussians", version="7", params=FitConfig)
+# compositing exp by Estrin's scheme with fused multiply-adds (render.gaussians v3; last digits); v8: the SH
+# colour's gradient by a hand-written adjoint (render.sh_adjoint; last digits at SH degree >= 1)
+@node("fit.gaussians", version="8", params=FitConfig)
 def fit_to_renders(gaussians: Gaussians, cameras: Cameras, target: RenderSet, mesh: Mesh | None = None,
                    **params) -> Gaussians:
     """Optimise Gaussians to multi-view target renders (L1 + D-SSIM, regularisers, density control).

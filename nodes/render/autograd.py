@@ -2,8 +2,10 @@
 
 Forward runs the kernels of ``kernels.py`` on Warp's CPU device; the compositing (forward and backward)
 is split into tile chunks pulled by the threads of a small pool (Warp CPU launches are single-threaded
-and release the GIL), each worker with its own gradient buffer (Warp's CPU atomics are plain adds). Backward: hand-written compositing adjoint
-(``kernels.composite_backward``), then Warp's generated adjoint of the per-Gaussian ``kernels.project``.
+and release the GIL), each worker with its own gradient buffer (Warp's CPU atomics are plain adds). Backward:
+hand-written adjoints throughout: the compositing (``kernels.composite_backward``), the projection
+(``kernels.project_backward``) and the SH colour (``sh_adjoint.sh_backward``); surfels use Warp's generated adjoint
+of ``surfel_kernels.surfel_project``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import warp as wp
 
 from splatbridge import InputError, NodeError
 
-from . import buffers, launches, threads
+from . import buffers, launches, sh_adjoint, threads
 from . import kernels as K
 from . import surfel_kernels as SK
 from .reference import add_depth_normal, check_inputs, check_modes
@@ -201,33 +203,29 @@ def _launch_project(inputs, cam, outputs, adj_inputs=None, adj_outputs=None, ker
 
 def _project_backward(inputs, grads, proj, cam, adj, aa: bool = False) -> None:
     """Gradients of ``kernels.project`` (3DGS) into ``grads`` (means, log_scales, quats, logits, sh, oscale):
-    the hand-written ``project_backward`` for the geometry and opacity, Warp's adjoint of ``sh_colors`` for
-    the colour; both over halves of the Gaussians like the forward."""
+    the hand-written ``project_backward`` for the geometry and opacity (and the colour at SH degree 0),
+    ``sh_adjoint.sh_backward`` for the colour at degree 1-3; both over halves of the Gaussians like the forward."""
     means, log_scales, quats, logits, sh, oscale = inputs
     n = means.shape[0]
     rot, trans, centre, fx, fy, _cx, _cy, width, height, degree, _near = cam
-    v_means_sh = _zeros(n, 3) if degree > 0 else None
     geo_in = [_wp(means, wp.vec3), _wp(log_scales, wp.vec3), _wp(quats, wp.vec4), _wp(logits), _wp(oscale),
               proj.view(proj.radii), rot, trans, fx, fy, width, height, int(aa)]
     geo_adj = [_wp(adj["mean2d"], wp.vec2), _wp(adj["conic"], wp.vec3), _wp(adj["depth"]), _wp(adj["opacity"])]
     geo_out = [_wp(grads[0], wp.vec3), _wp(grads[1], wp.vec3), _wp(grads[2], wp.vec4), _wp(grads[3]), _wp(grads[5]),
                int(degree == 0), proj.view(proj.colors), _wp(adj["colors"], wp.vec3), _wp(grads[4], wp.vec3)]
     if degree > 0:
-        sh_in = [_wp(means, wp.vec3), _wp(sh, wp.vec3), centre, degree]
-        sh_adj = [_wp(v_means_sh, wp.vec3), _wp(grads[4], wp.vec3), wp.vec3(0.0, 0.0, 0.0), 0]
-        colors_out, v_colors = [proj.view(proj.colors)], [_wp(adj["colors"], wp.vec3)]
+        sh_in = [_wp(means, wp.vec3), _wp(sh, wp.vec3), centre, degree, proj.view(proj.radii), proj.view(proj.colors),
+                 _wp(adj["colors"], wp.vec3)]
+        sh_out = [_wp(grads[0], wp.vec3), _wp(grads[4], wp.vec3)]
 
     def run(a, b):
         wp.launch(K.project_backward, b - a, geo_in + [a] + geo_adj, geo_out, device=_DEVICE)
-        if degree > 0:
-            wp.launch(K.sh_colors, b - a, sh_in + [a], colors_out, adj_inputs=sh_adj + [0], adj_outputs=v_colors,
-                      adjoint=True, device=_DEVICE)
+        if degree > 0:  # after the geometry's: both add to the same means' gradients, one range per thread
+            wp.launch(sh_adjoint.sh_backward, b - a, sh_in + [a], sh_out, device=_DEVICE)
 
     n_par = threads.get_threads() if n >= _MIN_PARALLEL_PAIRS // 4 else 1
     bounds = [round(n * j / n_par) for j in range(n_par + 1)]
     _run_ranges(run, [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
-    if degree > 0:
-        grads[0] += v_means_sh
 
 
 def _bin(proj: _Projected, width: int, height: int):

@@ -124,7 +124,7 @@ def test_tile_lists_follow_the_alpha_rule_exactly(opaque):
     assert flips <= 2, flips
 
 
-@pytest.mark.parametrize("deg", [0, 3])
+@pytest.mark.parametrize("deg", [0, 1, 3])  # 0: project_backward's DC path; 1, 3: sh_adjoint
 def test_backward_matches_reference_autograd(deg):
     s = _scene(deg, seed=10 + deg)
     bg = torch.tensor([0.3, 0.1, 0.7])
