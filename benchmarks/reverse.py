@@ -459,8 +459,10 @@ def prism_case(label: str, mesh, reference) -> tuple[dict, list[str]]:
         return {"case": label, "error": f"{type(exc).__name__}: {exc}"[:300]}, []
     dc, dw = _cpu_all() - c0, time.perf_counter() - w0
     sc = score_brep_against_cad(b, reference, BREP_COVER_TAU * diag)
+    sc0 = score_brep_against_cad(b, reference, BREP_COVER_TAU * diag, exact=False)  # wave 7's nearest-sample scoring
     i = b.info
-    row = {"case": label, "coverage": sc["coverage"], "type_accuracy": sc["type_accuracy"], "valid": i["is_valid"],
+    row = {"case": label, "coverage": sc["coverage"], "type_accuracy": sc["type_accuracy"],
+           "type_accuracy_sampled": sc0["type_accuracy"], "valid": i["is_valid"],
            "closed": i["is_solid"], "n_prisms": i["n_prisms"], "n_parts": i["n_parts"], "n_faces": i["n_faces"],
            "surface_types": i["surface_types"], "cpu_s": dc, "wall_s": dw, "by_type": sc["by_type"]}
     lines = []
@@ -502,16 +504,17 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         rows.append(row)
         part_lines += lines
     print(f"\nCAD-area coverage within {100 * BREP_COVER_TAU:g} % of the diagonal; type accuracy: share of the CAD "
-          "area whose nearest B-rep face (within that) has the CAD face's type (extruded spline flanks = bspline)\n")
-    print("| case | CAD-area coverage | face-type accuracy | valid | closed solid per part | prisms / parts | faces "
+          "area whose nearest B-rep face (within that) has the CAD face's type (extruded spline flanks = bspline); "
+          "exact nearest face (point to triangle), and in brackets the face of the nearest of 200 000 B-rep samples\n")
+    print("| case | CAD-area coverage | face-type accuracy | (nearest sample) | valid | closed solid per part | prisms / parts | faces "
           "(plane / cyl / bspline) | CPU s | wall s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "error" in r:
-            print(f"| {r['case']} | error: {r['error']} |||||||")
+            print(f"| {r['case']} | error: {r['error']} ||||||||")
             continue
         st = r["surface_types"]
-        print(f"| {r['case']} | {r['coverage']:.3f} | {r['type_accuracy']:.3f} | {r['valid']} | {r['closed']} | "
+        print(f"| {r['case']} | {r['coverage']:.3f} | {r['type_accuracy']:.3f} | {r['type_accuracy_sampled']:.3f} | {r['valid']} | {r['closed']} | "
               f"{r['n_prisms']} / {r['n_parts']} | {r['n_faces']} ({st.get('plane', 0)} / {st.get('cylinder', 0)} / "
               f"{st.get('bspline', 0)}) | {r['cpu_s']:.1f} | {r['wall_s']:.1f} |")
     print("\n| case | part | built | coverage | type accuracy | faces | valid | closed | explained share | fit tol | why not |")

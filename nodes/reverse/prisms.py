@@ -584,6 +584,12 @@ def _line_prefix(Q: np.ndarray, tol: float, rmax: float, line_rms: float, min_pt
 
 SPLIT_LINE_ENDS = True
 CONCENTRIC_LINES = True
+# the split judges where a curvature starts at a fraction of a tolerance, so it runs only on a profile whose own
+# noise (median_field's) is at most this share of the fit tolerance: the CAD tessellations' 0.0002 mm against
+# 0.10-0.13 mm (0.002), not the bridge's TSDF meshes' 0.07 against 0.3 (0.23), where the onsets it found were
+# the extraction's rounded corners and its straight-looking flanks became planes (type accuracy on the demo mesh
+# at 6d06598: 0.695 without the split, 0.684 with it; on the held-out TSDF mesh 0.660 / 0.659)
+SPLIT_MAX_NOISE = 0.1
 # a straight stretch at the end of a free-form run is a line of its own when a line then an arc explain it and
 # the rest next to it (a window twice its length) with an RMS this many times smaller than one arc does: the
 # curvature starts where the stretch ends. A smooth curve whose curvature is small near an end (an involute
@@ -779,13 +785,17 @@ def loop_wire(P: np.ndarray, runs: list[dict], tol: float, to3d, free_spacing: f
         if np.linalg.norm(J1 - J0) <= 1e-9:
             continue
         Q = Pc[i0:i1 + 1]
-        if run["kind"] == "line":
-            curve = GC_MakeSegment(pnt(J0), pnt(J1)).Value()
-        elif run["kind"] == "arc":
-            c, R = run["params"]
-            q = Q[len(Q) // 2]
-            M = c + R * (q - c) / max(np.linalg.norm(q - c), 1e-300)
-            curve = GC_MakeArcOfCircle(pnt(J0), pnt(M), pnt(J1)).Value()
+        if run["kind"] in ("line", "arc"):
+            if run["kind"] == "line":
+                mk = GC_MakeSegment(pnt(J0), pnt(J1))
+            else:
+                c, R = run["params"]
+                q = Q[len(Q) // 2]
+                M = c + R * (q - c) / max(np.linalg.norm(q - c), 1e-300)
+                mk = GC_MakeArcOfCircle(pnt(J0), pnt(M), pnt(J1))
+            if not mk.IsDone():  # (e.g. an arc's three points collinear): the retry at a coarser tolerance
+                raise NodeError(f"reverse.prisms: could not make a {run['kind']} curve through its junctions")
+            curve = mk.Value()
         else:
             S = _free_points(Q, J0, J1, tol, free_spacing)
             arr = TColgp_HArray1OfPnt(1, len(S))
@@ -1043,7 +1053,7 @@ def prisms(
             segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms * factor) for L in [outer, *holes]] for outer, holes in nested]
             anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg),
                         line_rms * factor if CONCENTRIC_LINES else math.inf)
-            if SPLIT_LINE_ENDS:
+            if SPLIT_LINE_ENDS and np.isfinite(noise) and noise <= SPLIT_MAX_NOISE * t_:
                 split_line_ends([lr for grp in segd for lr in grp], t_, 4 * t_, 50 * diag, line_rms * factor)
             edges: dict[str, int] = {}
             solids = []
