@@ -230,17 +230,6 @@ def project(
                                                          (height + TILE - 1) // TILE), width, height)
 
 
-@wp.kernel
-def sh_colors(means: wp.array(dtype=wp.vec3), sh: wp.array2d(dtype=wp.vec3), cam_centre: wp.vec3, degree: int,
-              i_begin: int, colors: wp.array(dtype=wp.vec3)):
-    """``project``'s colour alone (max(0, SH(view dir) + 0.5)): its Warp-generated adjoint gives the SH and
-    view-direction gradients in ``project_backward``'s companion launch (straight-line code, no loop)."""
-    i = i_begin + wp.tid()
-    m = means[i]
-    col = _eval_sh(sh, i, degree, wp.normalize(m - cam_centre)) + wp.vec3(0.5, 0.5, 0.5)
-    colors[i] = wp.vec3(wp.max(col[0], 0.0), wp.max(col[1], 0.0), wp.max(col[2], 0.0))
-
-
 @wp.func
 def _quat_to_mat_backward(qn: wp.vec4, v_r: wp.mat33) -> wp.vec4:
     """∂L/∂qn of R(qn) (unit wxyz) given ∂L/∂R."""
@@ -271,7 +260,7 @@ def project_backward(
 ):
     """Hand-written adjoint of ``project``'s screen mean, conic, depth and opacity (EWA, frustum clamp,
     conic inverse, quaternion normalisation, sigmoid); ~3× cheaper than Warp's generated adjoint, which
-    replays the whole kernel. The colour's adjoint comes from ``sh_colors``, or here when ``dc_only`` (SH
+    replays the whole kernel. The colour's adjoint comes from ``sh_adjoint.sh_backward``, or here when ``dc_only`` (SH
     degree 0: colour = max(0, C0·f_dc + 0.5), so ∂f_dc = C0·∂colour where the colour is positive). Culled
     Gaussians get zeros. ``aa`` != 0 (antialiased, see ``project``): v_opacity is the cotangent of o·ρ; ρ's
     share goes to the logit / oscale and, through ∂ρ/∂Σ', to the screen covariance."""

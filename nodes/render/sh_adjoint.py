@@ -1,10 +1,11 @@
 """Hand-written adjoint of the 3DGS colour: max(0, SH(view direction) + 0.5) per channel, SH degree 1–3.
 
-``kernels.sh_colors`` computes the colour alone so that Warp could generate its adjoint; that adjoint replays the
-forward and keeps every intermediate (~2.8 ms a step at 25 k Gaussians and degree 3, 1 thread: as much as
-``project_backward`` itself). This kernel applies the chain rule directly: the clamp passes the cotangent where
-the colour is positive, each coefficient's gradient is its basis value times it, and the view direction's
-gradient (the basis polynomials' partial derivatives) goes through the normalisation to the mean.
+Before it, a kernel computing the colour alone (``sh_colors``) let Warp generate the adjoint; that adjoint replays the
+forward and keeps every intermediate (2.85 ms at 25 k Gaussians and degree 3, 1 thread, 1.33 ms at degree 1;
+this kernel 1.53 / 0.48 ms, gradients equal to 2e-7 of the largest). Here the chain rule is applied directly: the
+clamp passes the cotangent where the colour is positive, each coefficient's gradient is its basis value times it,
+and the view direction's gradient (the basis polynomials' partial derivatives) goes through the normalisation to
+the mean.
 Degree 0 (a constant basis, no direction) is handled inside ``kernels.project_backward``.
 """
 
