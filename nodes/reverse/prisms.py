@@ -612,13 +612,21 @@ SPLIT_MIN_RADIUS = 10.0
 LINE_BOW = 0.05
 
 
+def _circle_sse(Q: np.ndarray) -> float:
+    """Sum of squared residuals of Q about its best circle (inf when there is none)."""
+    cp, _ = fit_circle(Q)
+    return float(np.sum((np.linalg.norm(Q - cp[0], axis=1) - cp[1]) ** 2)) if cp is not None else math.inf
+
+
 def split_line_ends(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_len: float, rmax: float,
                     line_rms: float):
     """Give a free-form run's straight end stretches (at least min_len, a line within tol and line_rms) to lines
-    of their own, when the run's curvature next to the stretch would bow it by SPLIT_SAGITTA tolerances over
-    its length. A radial flank below a gear's base circle meets the involute tangent (G1): region growing from
-    the corner fits both as one gently curved run, which the span rule then leaves free-form. The rest of the
-    run stays free-form and keeps at least min_len. In place."""
+    of their own where the curvature starts at the stretch's end: a line then an arc explain the stretch and as
+    much of the rest SPLIT_RMS_RATIO times better (RMS) than one arc, and the curve after the split, of radius at
+    least SPLIT_MIN_RADIUS tolerances, would bow the stretch by SPLIT_SAGITTA tolerances. A radial flank below a
+    gear's base circle meets the involute tangent (G1): region growing from the corner fits both as one gently
+    curved run, which the span rule then leaves free-form. The rest of the run stays free-form and keeps at
+    least min_len. In place."""
     for P, runs in loops:
         Pc = np.r_[P, P[:1]]
         step = float(np.median(np.linalg.norm(np.diff(Pc, axis=0), axis=1)))
@@ -633,16 +641,16 @@ def split_line_ends(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_
             # line up to j and an arc after it, at the j leaving the least squared residual (the longest prefix
             # overshoots into the curve by what the tolerance allows)
             e = min(len(Q) - 1, a + max(a, min_pts))
-            cw, _ = fit_circle(Q[:e + 1])
-            one = float(np.sum((np.linalg.norm(Q[:e + 1] - cw[0], axis=1) - cw[1]) ** 2)) if cw is not None else math.inf
-            def sse(j):
+            one = _circle_sse(Q[:e + 1])
+
+            def sse(j):  # a line on Q[0..j], an arc on Q[j..e]
                 o, t = fit_line(Q[:j + 1])[0]
-                sl = float(np.sum(((Q[:j + 1] - o) @ np.array([-t[1], t[0]])) ** 2))
-                cq, _ = fit_circle(Q[j:e + 1])
-                return sl + (float(np.sum((np.linalg.norm(Q[j:e + 1] - cq[0], axis=1) - cq[1]) ** 2)) if cq is not None else math.inf)
+                return float(np.sum(((Q[:j + 1] - o) @ np.array([-t[1], t[0]])) ** 2)) + _circle_sse(Q[j:e + 1])
+
             stride = max(1, (a - min_pts) // 8)  # every stride-th j, then each j within a stride of the best
             best, arg = min((sse(j), j) for j in range(min_pts, a + 1, stride))
-            best, arg = min([(best, arg)] + [(sse(j), j) for j in range(max(min_pts, arg - stride + 1), min(a, arg + stride - 1) + 1) if j != arg])
+            near = range(max(min_pts, arg - stride + 1), min(a, arg + stride - 1) + 1)
+            best, arg = min([(best, arg)] + [(sse(j), j) for j in near if j != arg])
             if one < SPLIT_RMS_RATIO ** 2 * best:
                 return 0
             # and the curve after it bends enough that the stretch, were it the same curve, would have shown it
