@@ -172,8 +172,8 @@ def step_main(tiny: bool, out_path: Path, threads: int) -> int:
 
 DEMO_MARK = "<!-- fit.py --demo -->"
 DEMO_PATHS = ("before", "today")
-DRIFT = (" (the tracked query keeps a nearer face where the BVH misses it, about 1 query in 10⁶, and the fits drift "
-         "apart from there)")
+DRIFT = (" (the tracked query answers on the other face at ties between equally near faces, 0.1-0.4 % of "
+         "answers, and the fits drift apart from there)")
 
 
 def _demo_inputs(iterations: int | None):
@@ -242,7 +242,8 @@ def demo_main(out_path: Path, threads: int, iterations: int | None, rounds: int)
              f"threads, torch 1 thread. **before** = today's code with the loss's blurs as one whole-matrix GEMM "
              f"per axis and the attraction query inside the loss, a bounded BVH search per point (the wave-6 step); "
              f"**today** = blocked band GEMMs, the query prefetched beside the render, and tracked faces "
-             f"(`attraction.TRACK`: a BVH query only where a point's clearance no longer certifies its face). "
+             f"(`attraction.TRACK`: each point's nearest and runner-up faces, a box query only where their "
+             f"clearance no longer certifies them). "
              f"{rounds} rounds, alternated (AB BA ...) in one process. Load average {load0:.1f} → {load1:.1f} on "
              f"{os.cpu_count()} cores (shared "
              "machine: wall times are inflated; compare the paths, and the CPU).", "",

@@ -18,10 +18,10 @@ with a bounded search, as much as the rest of the step). So each point tracks it
   Otherwise the point is refreshed from one box query of radius d + margin + ``reach`` (``BOX_REFRESH``; a point
   with no face yet takes a BVH query first). The runner-up matters: a mean just outside a convex edge (tooth tips,
   rims) is equally near both faces of the edge, so one tracked face could never be certified; on the demo's fit
-  late steps sent 1 676 of 20 000 means a step to the BVH with one face and 43 with two. The demo's means move
+  late steps sent 1 614 of 26 271 means a call to the BVH with one face and 34 with two. The demo's means move
   0.01–0.08 mm a step early in the fit (Adam's steps are ~lr, 5e-4 of the 89 mm extent) and 1e-4 mm at the end;
-  measured on its recorded motion (``benchmarks/support/attraction_replay.py``), the query took 18 / 8.4 / 5.4 ms
-  CPU a call (steps 1–100 / 501–560 / 901–960) with one tracked face and a BVH refresh, 7.1 / 2.8 / 2.1 ms now.
+  measured on its recorded motion (``benchmarks/support/attraction_replay.py``), the query took 18 / 8.4 / 5.6 ms
+  CPU a call (steps 1–100 / 501–560 / 901–960) with one tracked face and a BVH refresh, 6.9 / 2.5 / 1.9 ms now.
   Faces are evaluated by the BVH's own per-face arithmetic (``FACE_QUERY_SNIPPET``, Warp's leaf test as native
   code): an answer on the face the unbounded BVH query returns has its bytes; an answer on another face only
   happens at a tie (a point over the edge or vertex both faces share: the same distance to float32 rounding,

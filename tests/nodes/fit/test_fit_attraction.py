@@ -141,7 +141,7 @@ def _assert_unbounded_answer(md, X, q, f, max_ties=1.0):
 def test_points_over_an_edge_keep_both_faces_without_a_bvh_query(monkeypatch):
     """A mean just outside a convex edge (a gear's tooth tip, a box's rim) is equally near both faces of the edge,
     so one tracked face can never be certified: the runner-up face is tracked too (issue 19; in the demo's fit
-    1 676 of 20 000 means a step went to the BVH late in the fit without it, 43 with it)."""
+    1 614 of 26 271 means a call went to the BVH late in the fit without it, 34 with it)."""
     from splatbridge.nodes.fit import attraction
 
     tb = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
