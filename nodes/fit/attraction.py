@@ -115,6 +115,40 @@ def _kernel():
         def face_query(mesh: wp.uint64, face: int, point: wp.vec3) -> wp.vec3:
             return wp.vec3()  # (the snippet is the body; naming wp here lets Warp resolve the annotations)
 
+        @wp.func
+        def nearest_in_box(mesh: wp.uint64, p: wp.vec3, r: float, skip: int):
+            """The three nearest faces within r of p but ``skip`` (every face within r has its box overlapping the
+            query box; none: r): (nearest face, its distance, runner-up, its distance, the third's distance, the
+            nearest's u, v); faces -1 when none."""
+            g = int(-1)
+            k2 = int(-1)
+            c1 = r
+            c2 = r
+            c3 = r
+            bu = float(0.0)
+            bv = float(0.0)
+            box = wp.mesh_query_aabb(mesh, p - wp.vec3(r), p + wp.vec3(r))
+            k = int(0)
+            while wp.mesh_query_next(box, k):
+                if k != skip:
+                    kq = face_query(mesh, k, p)
+                    dk = wp.sqrt(kq[2])
+                    if dk < c1:
+                        c3 = c2
+                        c2 = c1
+                        k2 = g
+                        c1 = dk
+                        g = k
+                        bu = kq[0]
+                        bv = kq[1]
+                    elif dk < c2:
+                        c3 = c2
+                        c2 = dk
+                        k2 = k
+                    elif dk < c3:
+                        c3 = dk
+            return g, c1, k2, c2, c3, bu, bv
+
         @wp.kernel
         def tracked_closest(mesh: wp.uint64, begin: int, points: wp.array(dtype=wp.vec3), max_dist: float,
                             margin: float, reach: float, second: int, box_refresh: int, ref: wp.array(dtype=wp.vec3),
@@ -158,31 +192,8 @@ def _kernel():
             bu = float(0.0)
             bv = float(0.0)
             if f >= 0 and box_refresh != 0:
-                # one box query of radius bound + reach lists every face within it (each has its box overlapping
-                # the query box); the nearest, the runner-up and the clearance past it all come from that list
-                rb = bound + reach
-                c1 = rb
-                c2 = rb
-                c3 = rb
-                box = wp.mesh_query_aabb(mesh, p - wp.vec3(rb), p + wp.vec3(rb))
-                k = int(0)
-                while wp.mesh_query_next(box, k):
-                    kq = face_query(mesh, k, p)
-                    dk = wp.sqrt(kq[2])
-                    if dk < c1:
-                        c3 = c2
-                        c2 = c1
-                        k2 = g
-                        c1 = dk
-                        g = k
-                        bu = kq[0]
-                        bv = kq[1]
-                    elif dk < c2:
-                        c3 = c2
-                        c2 = dk
-                        k2 = k
-                    elif dk < c3:
-                        c3 = dk
+                # one box query of radius bound + reach: the nearest, the runner-up and the clearance past them
+                g, c1, k2, c2, c3, bu, bv = nearest_in_box(mesh, p, bound + reach, -1)
             if g < 0:
                 hit = wp.mesh_query_point_no_sign(mesh, p, bound)
                 if not hit.result and bound < max_dist:  # a bound can only miss through float error: ask without it
@@ -196,23 +207,8 @@ def _kernel():
                 bu = hit.u
                 bv = hit.v
                 d0 = wp.length(p - wp.mesh_eval_position(mesh, g, bu, bv))
-                # the runner-up face and the clearance past it: the distances from p to the nearest and the second
-                # nearest other face (every face within r of p has its box overlapping the query box; none: r)
-                r = d0 + reach
-                c2 = r
-                c3 = r
-                k2 = int(-1)
-                box = wp.mesh_query_aabb(mesh, p - wp.vec3(r), p + wp.vec3(r))
-                k = int(0)
-                while wp.mesh_query_next(box, k):
-                    if k != g:
-                        dk = wp.sqrt(face_query(mesh, k, p)[2])
-                        if dk < c2:
-                            c3 = c2
-                            c2 = dk
-                            k2 = k
-                        elif dk < c3:
-                            c3 = dk
+                # the BVH's face, then the runner-up and the clearance past it from the other faces within reach
+                k2, c2, k3, c3, c4, u2, v2 = nearest_in_box(mesh, p, d0 + reach, g)
             q = wp.mesh_eval_position(mesh, g, bu, bv)
             ref[i] = p
             face[i] = g
