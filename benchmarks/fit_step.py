@@ -14,7 +14,7 @@ closed-form gradient, fused Adam). "before" = today's code with this wave's thre
 loss's blurs as one whole-matrix GEMM per axis, ``losses.BLUR_BLOCK = 0``; the mesh-attraction query inside the
 loss instead of prefetched beside the render, ``attraction.PREFETCH``; the wave-6 bounded BVH search per point
 instead of tracked faces, ``attraction.TRACK``): it is the wave-6 step (the first two keep the bytes; the third has
-the BVH's bytes except where the BVH misses a nearer face, about 1 answer in 10⁶).
+the unbounded BVH's answers except at ties between equally near faces, 0.1-0.4 % of the demo's answers).
 All paths run interleaved on the same Gaussians and views. Reported per path: median wall ms of
 forward / backward / Adam, CPU ms of all threads per step, and the wall time the step would take on an idle
 2-core machine, estimated from the measured CPU seconds: serial CPU plus, for each concurrent section, its
