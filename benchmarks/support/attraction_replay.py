@@ -14,7 +14,7 @@ call against the unbounded BVH query:
 
 Before this replay existed in this form, it recorded ``fit_step.py``'s scene, whose learning rate (1.6e-4 mm, not
 scaled by the extent) moved means ~100x less than the demo's fit does: it reported 145 BVH points a call where the
-demo's fit sends 1 700–8 300 with one tracked face.
+demo's fit sends 1 600–8 300 with one tracked face.
 """
 
 from __future__ import annotations

@@ -276,7 +276,9 @@ class MeshDistance:
         # coordinates) and how far past the nearest face its clearance looks (faces within reach are listed)
         self._cert_margin = 1e-6 * max(self.diagonal, 1e-6) + 8e-7 * scale
         self._reach = CLEARANCE_REACH * max(self.diagonal, 1e-6)
-        self._track = None  # per point: reference position, its nearest face, the clearance there (Warp arrays)
+        # per point (Warp arrays): reference position, nearest face, runner-up face, the clearances past the nearest
+        # and past both
+        self._track = None
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # TRACK off: (points, distances) of the last query
         self.asked = 0  # points of the last query that went to the BVH (the rest kept their face)
         self._pending: tuple[tuple, Future] | None = None  # a prefetched query: (key of its means, future)
