@@ -10,7 +10,10 @@ Per part (the mesh's part ids; connected components when it has one part):
    is done at ``PROFILE_SLICES`` heights between 15 % and 85 % of the part's height, and the profile is the
    zero contour (sub-pixel, skimage ``find_contours``) of the per-pixel median of those signed distance
    fields: a prism's side is the same curve at every height, so the median is a denoised profile (an
-   extracted surface's scatter and local defects differ between heights): outer loops and holes.
+   extracted surface's scatter and local defects differ between heights): outer loops and holes. A profile
+   with a rotational symmetry (a gear's z teeth) is then folded over it: each pixel near the outline is the
+   mean of its z rotations (``patterns.fold_profile``; a repeat that differs from the rest, a keyway, keeps
+   its own), so every tooth has the same, denoised shape and the fit tolerance follows the lower noise.
 3. **Segmentation.** Each loop is cut into straight lines, circular arcs and free-form runs by region growing
    along the loop (max fit error ``tolerance``; and a line's or an arc's RMS residual at most the denoised
    profile's own noise, so a run that is neither within the noise is free-form). A fit error alone cannot tell
@@ -44,6 +47,7 @@ from splatbridge.artifacts import BRep, Mesh, Primitives, SurfaceSamples
 
 from .brep import _area, _faces_of, _frame, _surface_type
 from .brep import brep as reverse_brep
+from .patterns import fold_profile
 
 MAX_PIXELS = 4000  # raster side cap (pixels) per part
 # profile loops smaller than these shares of the part's largest outer loop (islands) or of their outer loop
@@ -267,6 +271,13 @@ def nest_loops(loops: list[np.ndarray], min_area: float):
 PROFILE_SLICES = 11
 PROFILE_SPAN = (0.15, 0.85)
 DENOISE_BAND = 3.0  # the median field is exact where it lies within this many tolerances of every slice's outline
+# a profile with a rotational symmetry (a gear's teeth) is folded over it (patterns.fold_profile): its repeats'
+# average. Its fit tolerance is then this share of the unfolded rule (2x the side's median distance to the
+# profile), floor 1.5 pixels: the surface's scatter about the profile is unchanged by the fold, the profile's own
+# scatter is not. Tried on the bridge's TSDF demo mesh (type accuracy 0.35: 0.720, 0.5: 0.733, 0.7: 0.685, 1: 0.694);
+# held out: the held-out gearbox's TSDF mesh 0.660 -> 0.707, the CAD gearboxes unchanged (floor)
+FOLD_PATTERNS = True
+FOLDED_TOLERANCE = 0.5
 
 
 def _slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px):
@@ -943,7 +954,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="5", requires=("build123d",))
+@node("reverse.prisms", version="6", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,
@@ -964,7 +975,8 @@ def prisms(
 
     info: method "prisms", parts [{part, name, prism, why (not a prism), axis, heights, loops, edges (by
     kind), surface_types, is_valid, closed, volume, area, profile_noise (half the median gap between the lower and
-    the upper slices' median profiles)}], n_parts, n_prisms, is_solid (every part a valid
+    the upper slices' median profiles), pattern (a folded rotational symmetry: order, centre,
+    rotation_match, scatter, unique, noise; absent when none)}], n_parts, n_prisms, is_solid (every part a valid
     closed solid), is_valid, n_faces, surface_types, free_edges, area, pixel, tolerance.
     """
     V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
@@ -1030,19 +1042,36 @@ def prisms(
             fmed, noise = median_field(V, F, N, d, x, y, hs, face_label, lab, lo, hi, pxp, dband, f_mid)
             nested = nest_loops(field_loops(fmed, lo, pxp), min_area=(10 * pxp) ** 2) or nested
             info["profile_noise"] = round(noise, 5)
-        line_rms = max(LINE_RMS_NOISE * noise, LINE_RMS_FLOOR * pxp) if np.isfinite(noise) else math.inf
-        info["line_rms"] = line_rms
         # a prism's surface is its side (on the profile, between the caps) and its caps (at the two heights,
         # inside the profile): the share of the part's area that is either
-        allp = np.concatenate([L for o_, hs in nested for L in [o_, *hs]])
         Cp = T[fi].mean(1)
         cu, cv, ch = Cp @ x, Cp @ y, Cp @ d
         band = 3 * tol + 2 * pxp
-        dprof = cKDTree(allp).query(np.c_[cu, cv])[0]
-        on_side = (dprof <= band) & (ch >= hb - band) & (ch <= ht + band)
-        # the profile fit tolerance follows the surface's own scatter about its profile: 2x the median distance
-        # of the side's triangle centroids to it (CAD tessellation 0.02 mm, the bridge's TSDF gears 0.18-0.21 mm)
-        ftol = tolerance if tolerance is not None else max(1.5 * pxp, 2 * float(np.median(dprof[on_side])) if on_side.any() else tol)
+
+        def side_fit(nested):
+            """(distance of each triangle centroid to the profile, on the side?, fit tolerance). The tolerance
+            follows the surface's own scatter about its profile: 2x the side's median distance to it (CAD
+            tessellation 0.02 mm, the bridge's TSDF gears 0.18-0.21 mm), at least 1.5 pixels."""
+            allp = np.concatenate([L for o_, hs in nested for L in [o_, *hs]])
+            dprof = cKDTree(allp).query(np.c_[cu, cv])[0]
+            on_side = (dprof <= band) & (ch >= hb - band) & (ch <= ht + band)
+            if tolerance is not None:
+                return dprof, on_side, tolerance
+            return dprof, on_side, max(1.5 * pxp, 2 * float(np.median(dprof[on_side])) if on_side.any() else tol)
+
+        dprof, on_side, ftol = side_fit(nested)
+        if FOLD_PATTERNS and PROFILE_SLICES > 1:  # a circular pattern's repeats averaged: their scatter / sqrt(n)
+            # is the noise left. A turn by one period must map the outline onto itself within the fit tolerance
+            ffold, pattern = fold_profile(fmed, lo, pxp, nested, dband, max_mismatch=ftol)
+            if pattern is not None:
+                nested = nest_loops(field_loops(ffold, lo, pxp), min_area=(10 * pxp) ** 2) or nested
+                info["pattern"] = {k: round(v, 5) if isinstance(v, float) else v for k, v in pattern.items()}
+                noise = min(noise, pattern["noise"])
+                dprof, on_side, ftol = side_fit(nested)
+                if tolerance is None:
+                    ftol = max(1.5 * pxp, FOLDED_TOLERANCE * ftol)
+        line_rms = max(LINE_RMS_NOISE * noise, LINE_RMS_FLOOR * pxp) if np.isfinite(noise) else math.inf
+        info["line_rms"] = line_rms
         info["fit_tolerance"] = ftol
         ii = np.clip(np.round((cv - lo[1]) / pxp - 0.5).astype(np.int64), 0, field.shape[0] - 1)
         jj = np.clip(np.round((cu - lo[0]) / pxp - 0.5).astype(np.int64), 0, field.shape[1] - 1)

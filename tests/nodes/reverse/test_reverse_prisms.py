@@ -35,6 +35,9 @@ def test_small_gear_is_one_closed_solid_with_bspline_flanks():
     assert st.get("plane", 0) == 2 + 2 * z
     assert st.get("cylinder", 0) == 2 * z + 1  # tips and roots (concentric with the bore) and the bore
     assert "extrusion" not in st and "other" not in st
+    # its z teeth are found (the profile folded over them) about the bore's axis
+    assert p["pattern"]["order"] == z
+    assert np.linalg.norm(p["pattern"]["centre"]) < 0.01
     assert p["heights"] == pytest.approx([0.0, w], abs=1e-6)
     assert abs(abs(p["axis"][2]) - 1) < 1e-9
 
@@ -172,3 +175,4 @@ def test_straight_stretch_joined_tangent_to_a_curve_is_a_plane():
     right = [f for f in b.shape.faces() if f.geom_type == bd.GeomType.PLANE and f.normal_at().X > 0.99]
     assert len(right) == 1 and right[0].area == pytest.approx(25.0, rel=0.05), [f.area for f in right]
     assert right[0].bounding_box().max.Y == pytest.approx(5.0, abs=0.25)  # it ends where the arc starts
+    assert "pattern" not in p  # no rotational symmetry: not folded (a 2-fold fold had averaged it with its turn)
