@@ -274,8 +274,11 @@ DENOISE_BAND = 3.0  # the median field is exact where it lies within this many t
 # a profile with a rotational symmetry (a gear's teeth) is folded over it (patterns.fold_profile): its repeats'
 # average. Its fit tolerance is then this share of the unfolded rule (2x the side's median distance to the
 # profile), floor 1.5 pixels: the surface's scatter about the profile is unchanged by the fold, the profile's own
-# scatter is not. Tried on the bridge's TSDF demo mesh (type accuracy 0.35: 0.720, 0.5: 0.733, 0.7: 0.685, 1: 0.694);
-# held out: the held-out gearbox's TSDF mesh 0.660 -> 0.707, the CAD gearboxes unchanged (floor)
+# scatter is not (it falls by sqrt(n): 0.07 -> 0.02-0.04 mm on the bridge's TSDF gears). Chosen on the bridge's
+# TSDF demo mesh only (type accuracy, share 1: 0.694, 0.7: 0.685, 0.5: 0.733, 0.35: 0.720; without the fold
+# 0.681); held out: benchmarks/results/reverse.md. Tried and left: on folded profiles, a 90° span for arcs not
+# concentric with another (the flanks there fit arcs of R 2.3-3.9 mm over 60-80°): the demo mesh 0.783, the
+# held-out TSDF mesh 0.741, but the held-out geneva_drive 0.882 -> 0.857 (its locking arcs span under 90°)
 FOLD_PATTERNS = True
 FOLDED_TOLERANCE = 0.5
 
