@@ -472,7 +472,8 @@ def prism_case(label: str, mesh, reference) -> tuple[dict, list[str]]:
         lines.append(f"| {label} | {p['name']} | {'yes' if p.get('built') else 'no'} | "
                      f"{_fmt(ps.get('coverage'))} | {_fmt(ps.get('type_accuracy'))} | {st or '—'} | "
                      f"{p.get('is_valid', '—')} | {p.get('closed', '—')} | {_fmt(p.get('explained_share'))} | "
-                     f"{_fmt(p.get('fit_tolerance'))} | {p.get('why', '') if not p.get('built') else ''} |")
+                     f"{_fmt(p.get('fit_tolerance'))} | {(p.get('pattern') or {}).get('order', '—')} | "
+                     f"{p.get('why', '') if not p.get('built') else ''} |")
     return row, lines
 
 
@@ -497,12 +498,20 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         m = tessellate(build_template(name, **opts))
         tag = name + ("" if not opts else " " + ",".join(f"{k}={v}" for k, v in opts.items()))
         cases.append((f"{tag} (held out)", m, m))
+    import splatbridge.nodes.reverse.prisms as prisms_module
+
     rows, part_lines = [], []
     for label, mesh, reference in cases:
-        row, lines = prism_case(label, mesh, reference)
-        print({k: v for k, v in row.items() if k != "by_type"}, flush=True)
-        rows.append(row)
-        part_lines += lines
+        # the ablation in the same process: the profile not folded over its rotational symmetry (v5's profile)
+        for fold in (True, False):
+            prisms_module.FOLD_PATTERNS = fold
+            try:
+                row, lines = prism_case(label if fold else f"{label}, not folded (v5)", mesh, reference)
+            finally:
+                prisms_module.FOLD_PATTERNS = True
+            print({k: v for k, v in row.items() if k != "by_type"}, flush=True)
+            rows.append(row)
+            part_lines += lines
     print(f"\nCAD-area coverage within {100 * BREP_COVER_TAU:g} % of the diagonal; type accuracy: share of the CAD "
           "area whose nearest B-rep face (within that) has the CAD face's type (extruded spline flanks = bspline); "
           "exact nearest face (point to triangle), and in brackets the face of the nearest of 200 000 B-rep samples\n")
@@ -517,8 +526,8 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         print(f"| {r['case']} | {r['coverage']:.3f} | {r['type_accuracy']:.3f} | {r['type_accuracy_sampled']:.3f} | {r['valid']} | {r['closed']} | "
               f"{r['n_prisms']} / {r['n_parts']} | {r['n_faces']} ({st.get('plane', 0)} / {st.get('cylinder', 0)} / "
               f"{st.get('bspline', 0)}) | {r['cpu_s']:.1f} | {r['wall_s']:.1f} |")
-    print("\n| case | part | built | coverage | type accuracy | faces | valid | closed | explained share | fit tol | why not |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| case | part | built | coverage | type accuracy | faces | valid | closed | explained share | fit tol | folded order | why not |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(part_lines))
     print("\n| case | CAD type | area share | coverage | type accuracy |\n|---|---|---|---|---|")
     for r in rows:

@@ -122,9 +122,9 @@ def fold(f, lo, px, c, n, band) -> tuple[np.ndarray, dict]:
         ca, sa = math.cos(a), math.sin(a)
         vals[k] = sample(f, lo, px, c[0] + ca * U - sa * V, c[1] + sa * U + ca * V)
     med = np.median(vals, 0)
-    spread = 1.4826 * np.median(np.abs(vals - med), 0)
     on = np.abs(med) < px
-    scatter = float(np.median(spread[on] if on.any() else spread))
+    on = on if on.any() else np.ones_like(on)
+    scatter = float(np.median(1.4826 * np.median(np.abs(vals[:, on] - med[on]), 0)))
     delta = max(UNIQUE_SCATTERS * scatter, 2 * px)
     keep = np.abs(vals - med) <= delta
     mean = np.where(keep, vals, 0).sum(0) / np.maximum(keep.sum(0), 1)
