@@ -113,14 +113,9 @@ def fold(f, lo, px, c, n, band) -> tuple[np.ndarray, dict]:
     (MAD x 1.4826) on the median contour pixel, unique: share of the band's pixels that kept their own value,
     noise: the scatter / sqrt(n)})."""
     sel = np.flatnonzero(np.abs(f.ravel()) < band)
-    H, W = f.shape
-    U = lo[0] + (sel % W + 0.5) * px - c[0]
-    V = lo[1] + (sel // W + 0.5) * px - c[1]
     vals = np.empty((n, len(sel)), np.float32)
     for k in range(n):
-        a = 2 * math.pi * k / n
-        ca, sa = math.cos(a), math.sin(a)
-        vals[k] = sample(f, lo, px, c[0] + ca * U - sa * V, c[1] + sa * U + ca * V)
+        vals[k] = _rotated(f, lo, px, c, sel, 2 * math.pi * k / n)
     med = np.median(vals, 0)
     on = np.abs(med) < px
     on = on if on.any() else np.ones_like(on)
@@ -131,7 +126,7 @@ def fold(f, lo, px, c, n, band) -> tuple[np.ndarray, dict]:
     unique = np.abs(vals[0] - med) > delta
     g = f.copy().ravel()
     g[sel] = np.where(unique, vals[0], mean)
-    return g.reshape(H, W), {"scatter": scatter, "unique": float(unique.mean()) if len(sel) else 0.0,
+    return g.reshape(f.shape), {"scatter": scatter, "unique": float(unique.mean()) if len(sel) else 0.0,
                              "noise": scatter / math.sqrt(n)}
 
 
