@@ -19,8 +19,9 @@ from scipy.ndimage import map_coordinates
 
 MAX_ORDER = 360  # the highest symmetry order looked for
 # a symmetry order n holds when turning the field by one period changes it (median over its outline) at most this
-# share of what half a period does (the bridge's TSDF gears: 0.35-0.38, their teeth differ by a median 0.15 mm and
-# a tooth from a gap by the field's clip; their CAD tessellations: 0.003-0.016; an L-shaped plate: none below 0.5)
+# share of what half a period does (the bridge's four TSDF gearbox meshes: 0.31-0.47, their teeth differ by a median
+# 0.11-0.15 mm and a tooth from a gap by the field's clip; their CAD tessellations: 0.003-0.016; an L-shaped plate:
+# none below 0.5)
 ROTATION_MATCH = 0.5
 ANGULAR_SAMPLES = 4096  # angles of the polar sampling (resolves harmonics up to 1/4 of it)
 RADIAL_SAMPLES = 48
