@@ -47,6 +47,7 @@ from splatbridge.artifacts import BRep, Mesh, Primitives, SurfaceSamples
 
 from .brep import _area, _faces_of, _frame, _surface_type
 from .brep import brep as reverse_brep
+from .gear_teeth import fit_teeth, outline_runs
 from .patterns import fold_profile
 
 MAX_PIXELS = 4000  # raster side cap (pixels) per part
@@ -281,6 +282,7 @@ DENOISE_BAND = 3.0  # the median field is exact where it lies within this many t
 # held-out TSDF mesh 0.741, but the held-out geneva_drive 0.882 -> 0.857 (its locking arcs span under 90°)
 FOLD_PATTERNS = True
 FOLDED_TOLERANCE = 0.5
+GEAR_TEETH = True  # a folded loop that fits an involute gear's outline is rebuilt as it (gear_teeth.fit_teeth)
 
 
 def _slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px):
@@ -676,7 +678,7 @@ def split_line_ends(loops: list[tuple[np.ndarray, list[dict]]], tol: float, min_
 
         out = []
         for r in runs:
-            if r["kind"] != "free":
+            if r["kind"] != "free" or r.get("gear"):
                 out.append(r)
                 continue
             i0, i1 = r["idx"]
@@ -819,7 +821,8 @@ def loop_wire(P: np.ndarray, runs: list[dict], tol: float, to3d, free_spacing: f
                 raise NodeError(f"reverse.prisms: could not make a {run['kind']} curve through its junctions")
             curve = mk.Value()
         else:
-            S = _free_points(Q, J0, J1, tol, free_spacing)
+            S = Q.copy() if run.get("exact") else _free_points(Q, J0, J1, tol, free_spacing)
+            S[0], S[-1] = J0, J1
             arr = TColgp_HArray1OfPnt(1, len(S))
             for k, q in enumerate(S):
                 arr.SetValue(k + 1, pnt(q))
@@ -1063,6 +1066,7 @@ def prisms(
             return dprof, on_side, max(1.5 * pxp, 2 * float(np.median(dprof[on_side])) if on_side.any() else tol)
 
         dprof, on_side, ftol = side_fit(nested)
+        side_tol = ftol  # the surface's own scatter about its profile (the unfolded rule)
         if FOLD_PATTERNS and PROFILE_SLICES > 1:  # a circular pattern's repeats averaged: their scatter / sqrt(n)
             # is the noise left. A turn by one period must map the outline onto itself within the fit tolerance
             ffold, pattern = fold_profile(fmed, lo, pxp, nested, dband, max_mismatch=ftol)
@@ -1071,6 +1075,7 @@ def prisms(
                 info["pattern"] = {k: round(v, 5) if isinstance(v, float) else v for k, v in pattern.items()}
                 noise = min(noise, pattern["noise"])
                 dprof, on_side, ftol = side_fit(nested)
+                side_tol = ftol
                 if tolerance is None:
                     ftol = max(1.5 * pxp, FOLDED_TOLERANCE * ftol)
         line_rms = max(LINE_RMS_NOISE * noise, LINE_RMS_FLOOR * pxp) if np.isfinite(noise) else math.inf
@@ -1087,6 +1092,18 @@ def prisms(
             continue
         to3d = _To3D(hb * d, x, y, d)
         info.update(prism=True)
+        teeth = {}  # (profile, loop) -> the loop rebuilt as a gear's outline
+        if GEAR_TEETH and "pattern" in info:
+            for g_, (outer, holes) in enumerate(nested):
+                for l_, L in enumerate([outer, *holes]):
+                    # the outline must explain the loop within the surface's own scatter about it: the extraction
+                    # rounds a gear's corners (the bridge's TSDF: by ~0.5 mm), which the model keeps sharp
+                    fitted, why_not = fit_teeth(L, info["pattern"]["centre"], info["pattern"]["order"], side_tol)
+                    if fitted is not None:
+                        teeth[g_, l_] = outline_runs(fitted, L)
+                        info.setdefault("gears", []).append({"loop": l_, **fitted.info()})
+                    elif not why_not.startswith("depth"):
+                        info.setdefault("not_gears", []).append({"loop": l_, "why": why_not})
         failures = []
         for factor in TOL_RETRIES:  # a noisy profile can give self-touching wires: retry coarser
             t_ = ftol * factor
@@ -1095,6 +1112,8 @@ def prisms(
                         line_rms * factor if CONCENTRIC_LINES else math.inf)
             if SPLIT_LINE_ENDS and np.isfinite(noise) and noise <= SPLIT_MAX_NOISE * t_:
                 split_line_ends([lr for grp in segd for lr in grp], t_, 4 * t_, 50 * diag, line_rms * factor)
+            for (g_, l_), outline in teeth.items():  # a gear's loop: its fitted outline, at every tolerance
+                segd[g_][l_] = outline
             edges: dict[str, int] = {}
             solids = []
             try:
