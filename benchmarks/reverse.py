@@ -364,6 +364,10 @@ def gearbox_brep(n_samples: int = 20000) -> int:
 # held out (run once, parameters untouched): these templates, all at the node's defaults
 PRISM_HELDOUT = [("geneva_drive", {}), ("planetary_gearbox", {"sun_teeth": 24, "planet_teeth": 15, "module": 1.5,
                                                                "face_width": 9.0, "sun_rotation_deg": 7.0})]
+# wave 10 looked at the 24/15-tooth gearbox's bridge mesh while building gear_teeth (its ring's defect set the
+# splice of a differing tooth), so it is no longer held out for reverse.prisms v7: this gearbox is, run through the
+# bridge only after v7 was fixed
+PRISM_HELDOUT_BRIDGE = {"sun_teeth": 21, "planet_teeth": 18, "module": 1.75, "face_width": 10.0, "sun_rotation_deg": 3.0}
 
 
 def _cad_face_type(face: dict) -> str:
@@ -447,6 +451,13 @@ def bridge_mesh(cache_dir: str, options: dict | None = None):
     return res.artifact("repaired"), res.artifact("mesh")
 
 
+def _gear_cell(part: dict) -> str:
+    """The part's loops rebuilt as gear outlines: teeth each, and how many of them kept their measured shape."""
+    cells = [f"{g['teeth']}" + (f" ({len(g['differing_teeth'])} as measured)" if g["differing_teeth"] else "")
+             for g in part.get("gears", [])]
+    return ", ".join(cells) or "—"
+
+
 def prism_case(label: str, mesh, reference) -> tuple[dict, list[str]]:
     """reverse.prisms on ``mesh`` scored against the CAD tessellation ``reference``: one summary row + part rows."""
     from splatbridge.nodes.reverse.prisms import prisms
@@ -473,6 +484,7 @@ def prism_case(label: str, mesh, reference) -> tuple[dict, list[str]]:
                      f"{_fmt(ps.get('coverage'))} | {_fmt(ps.get('type_accuracy'))} | {st or '—'} | "
                      f"{p.get('is_valid', '—')} | {p.get('closed', '—')} | {_fmt(p.get('explained_share'))} | "
                      f"{_fmt(p.get('fit_tolerance'))} | {(p.get('pattern') or {}).get('order', '—')} | "
+                     f"{_gear_cell(p)} | "
                      f"{p.get('why', '') if not p.get('built') else ''} |")
     return row, lines
 
@@ -493,6 +505,9 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         opts = dict(PRISM_HELDOUT)["planetary_gearbox"]
         rep, ref_b = bridge_mesh(bridge_cache, opts)
         tag = ",".join(f"{k}={v}" for k, v in opts.items())
+        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v6; seen by v7)", rep, ref_b))
+        rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_BRIDGE)
+        tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_BRIDGE.items())
         cases.append((f"gearbox {tag}, bridge TSDF mesh (held out)", rep, ref_b))
     for name, opts in PRISM_HELDOUT:
         m = tessellate(build_template(name, **opts))
@@ -502,13 +517,13 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
 
     rows, part_lines = [], []
     for label, mesh, reference in cases:
-        # the ablation in the same process: the profile not folded over its rotational symmetry (v5's profile)
-        for fold in (True, False):
-            prisms_module.FOLD_PATTERNS = fold
+        # the ablation in the same process: no gear outlines (v6: the folded loops segmented as any other)
+        for gear in (True, False):
+            prisms_module.GEAR_TEETH = gear
             try:
-                row, lines = prism_case(label if fold else f"{label}, not folded (v5)", mesh, reference)
+                row, lines = prism_case(label if gear else f"{label}, no gear outlines (v6)", mesh, reference)
             finally:
-                prisms_module.FOLD_PATTERNS = True
+                prisms_module.GEAR_TEETH = True
             print({k: v for k, v in row.items() if k != "by_type"}, flush=True)
             rows.append(row)
             part_lines += lines
@@ -526,8 +541,8 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         print(f"| {r['case']} | {r['coverage']:.3f} | {r['type_accuracy']:.3f} | {r['type_accuracy_sampled']:.3f} | {r['valid']} | {r['closed']} | "
               f"{r['n_prisms']} / {r['n_parts']} | {r['n_faces']} ({st.get('plane', 0)} / {st.get('cylinder', 0)} / "
               f"{st.get('bspline', 0)}) | {r['cpu_s']:.1f} | {r['wall_s']:.1f} |")
-    print("\n| case | part | built | coverage | type accuracy | faces | valid | closed | explained share | fit tol | folded order | why not |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| case | part | built | coverage | type accuracy | faces | valid | closed | explained share | fit tol | folded order | gear teeth | why not |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(part_lines))
     print("\n| case | CAD type | area share | coverage | type accuracy |\n|---|---|---|---|---|")
     for r in rows:

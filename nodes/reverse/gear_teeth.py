@@ -38,6 +38,8 @@ TOOTH_MISMATCH = 0.2
 MAX_DIFFERING = 0.25  # share of the teeth that may differ (each keeps its measured shape); more: not this gear
 MIN_DEPTH = 4.0  # tolerances between the tip and the root circle (below: a circle, a knurl, not teeth)
 MIN_TEETH = 3
+FIT_SHARE = 0.9  # the fit minimises the mean squared distance of this share of the points, the nearest
+STARTS = 3  # Nelder-Mead runs, from the best starts of the base-radius grid
 FIT_POINTS = 2000  # the loop points the model is fitted on (all of them score it)
 MODEL_SAMPLES = 240  # points of one flank in the model's distance query
 FLANK_KNOTS = 9  # involute points per flank in the rebuilt outline (a spline through them: < 1e-4 module off)
@@ -152,7 +154,7 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
         if not _valid(t):
             return 1e30
         e2 = distances(t, Q) ** 2
-        k = int(ERR_QUANTILE * len(e2))
+        k = int(FIT_SHARE * len(e2))
         return float(np.partition(e2, k)[:k].mean())
 
     starts = []
@@ -161,14 +163,21 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
         wb = w_mid + (float(involute(math.acos(base / mid))) if mid > base else 0.0)
         x = np.array([phase, tip, root, base, wb])
         starts.append((cost(x), x))
-    c0, x0 = min(starts, key=lambda s: s[0])
-    if c0 >= 1e30:
+    starts.sort(key=lambda s: s[0])
+    if starts[0][0] >= 1e30:
         return None, "no valid start"
     step = np.array([p / 40, (tip - root) / 20, (tip - root) / 20, 0.05 * tip, p / 40])
-    simplex = np.vstack([x0] + [x0 + np.eye(5)[i] * step[i] for i in range(5)])
-    res = minimize(cost, x0, method="Nelder-Mead",
-                   options=dict(initial_simplex=simplex, xatol=1e-6, fatol=1e-12, maxiter=4000, maxfev=4000))
-    t = teeth(res.x if res.fun <= c0 else x0)
+
+    def descend(x0):
+        simplex = np.vstack([x0] + [x0 + np.eye(5)[i] * step[i] for i in range(5)])
+        res = minimize(cost, x0, method="Nelder-Mead",
+                       options=dict(initial_simplex=simplex, xatol=1e-6, fatol=1e-12, maxiter=4000, maxfev=4000))
+        return float(res.fun), np.asarray(res.x)
+
+    # Nelder-Mead from the best starts, and once more from the best end (a simplex that collapsed early)
+    best = min([descend(x) for c, x in starts[:STARTS] if c < 1e30] + [starts[0]], key=lambda s: s[0])
+    best = min(best, descend(best[1]), key=lambda s: s[0])
+    t = teeth(best[1])
     t.errors = distances(t, P)
     q = float(np.quantile(t.errors, ERR_QUANTILE))
     if q > tol:

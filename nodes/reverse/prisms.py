@@ -24,6 +24,12 @@ Per part (the mesh's part ids; connected components when it has one part):
    an anchor within the tolerance and the noise is an arc about it. A free-form run's straight end stretch
    becomes a line of its own where the curvature starts at its end (``split_line_ends``: a gear's radial flank
    below the base circle, tangent to the involute).
+   **Gears.** A folded loop with involute teeth is rebuilt as a gear's outline instead
+   (``gear_teeth.fit_teeth``): tip and root circles about the pattern's centre, the base circle and a tooth's
+   half-width fitted to the whole loop, kept when the loop's 0.9-quantile distance to it is within the side's
+   own scatter about the profile (the extraction rounds the teeth's corners; the outline keeps them sharp).
+   Its flanks are involute B-splines, its tips and roots arcs, its flanks below the base circle radial lines;
+   a tooth that differs from the rest (a missing tooth, a defect) keeps its measured outline.
 4. **Solid.** Edges meet at shared junction points (curve intersections, or projections), the outer wire
    and the hole wires make a planar face, extruded between the cap heights: a closed solid by construction.
    Extruded B-spline edges give surfaces of linear extrusion, converted to B-spline surfaces
@@ -960,7 +966,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="6", requires=("build123d",))
+@node("reverse.prisms", version="7", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,

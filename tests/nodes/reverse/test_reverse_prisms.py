@@ -38,6 +38,13 @@ def test_small_gear_is_one_closed_solid_with_bspline_flanks():
     # its z teeth are found (the profile folded over them) about the bore's axis
     assert p["pattern"]["order"] == z
     assert np.linalg.norm(p["pattern"]["centre"]) < 0.01
+    # ... and its outline is rebuilt as an involute gear's (v7): the CAD's own tip, root and base circles
+    g, = p["gears"]
+    r = gears.pitch_radius(z, m)
+    assert g["teeth"] == z and g["differing_teeth"] == []
+    assert g["tip_radius"] == pytest.approx(r + gears.ADDENDUM * m, abs=0.02)
+    assert g["root_radius"] == pytest.approx(r - gears.DEDENDUM * m, abs=0.02)
+    assert g["base_radius"] == pytest.approx(r * np.cos(gears.PRESSURE_ANGLE), abs=0.1)
     assert p["heights"] == pytest.approx([0.0, w], abs=1e-6)
     assert abs(abs(p["axis"][2]) - 1) < 1e-9
 
