@@ -1111,14 +1111,17 @@ def prisms(
                     elif not why_not.startswith("depth"):
                         info.setdefault("not_gears", []).append({"loop": l_, "why": why_not})
         failures = []
-        for factor in TOL_RETRIES:  # a noisy profile can give self-touching wires: retry coarser
+        # a noisy profile can give self-touching wires: retry coarser; a gear outline that builds no valid solid at
+        # any tolerance gives way to the segmentation of its loop
+        attempts = [(f_, True) for f_ in TOL_RETRIES] * bool(teeth) + [(f_, False) for f_ in TOL_RETRIES]
+        for factor, with_teeth in attempts:
             t_ = ftol * factor
             segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms * factor) for L in [outer, *holes]] for outer, holes in nested]
             anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg),
                         line_rms * factor if CONCENTRIC_LINES else math.inf)
             if SPLIT_LINE_ENDS and np.isfinite(noise) and noise <= SPLIT_MAX_NOISE * t_:
                 split_line_ends([lr for grp in segd for lr in grp], t_, 4 * t_, 50 * diag, line_rms * factor)
-            for (g_, l_), outline in teeth.items():  # a gear's loop: its fitted outline, at every tolerance
+            for (g_, l_), outline in teeth.items() if with_teeth else ():  # a gear's loop: its fitted outline
                 segd[g_][l_] = outline
             edges: dict[str, int] = {}
             solids = []
@@ -1129,7 +1132,7 @@ def prisms(
                         edges[k] = edges.get(k, 0) + 1
                     solids.append(solid)
             except (NodeError, RuntimeError) as exc:
-                failures.append(f"tolerance x{factor:g}: {exc}")
+                failures.append(f"tolerance x{factor:g}{' (gear outlines)' if with_teeth else ''}: {exc}")
                 continue
             reps = [shape_report(s_) for s_ in solids]
             # the solid is the extrusion of the profile: its volume is the loops' area times the height (a wire
@@ -1137,14 +1140,16 @@ def prisms(
             want = [(abs(_signed_area(grp[0][0])) - sum(abs(_signed_area(h[0])) for h in grp[1:])) * (ht - hb) for grp in segd]
             off = max(abs(r["volume"] / max(w, 1e-300) - 1) for r, w in zip(reps, want))
             ok = all(r["is_valid"] for r in reps) and off <= MAX_VOLUME_OFF
-            if ok or factor == TOL_RETRIES[-1]:
+            if ok or (factor, with_teeth) == attempts[-1]:
                 break
-            failures.append(f"tolerance x{factor:g}: " + ("BRepCheck invalid" if not all(r["is_valid"] for r in reps) else
+            failures.append(f"tolerance x{factor:g}{' (gear outlines)' if with_teeth else ''}: " + ("BRepCheck invalid" if not all(r["is_valid"] for r in reps) else
                                                           f"volume {100 * off:.1f} % off the profile's"))
         else:
             info.update(built=False, why="building the extrusion failed: " + "; ".join(failures))
             continue
         info.update(loops=sum(len(g) for g in segd), tolerance_factor=factor, retries=failures)
+        if teeth and not with_teeth:
+            info["not_gears"] = info.get("not_gears", []) + [{"loop": g_["loop"], "why": "its solid failed"} for g_ in info.pop("gears")]
         rep = {"n_faces": 0, "surface_types": {}, "is_valid": True, "free_edges": 0, "volume": 0.0, "area": 0.0}
         for s_, r in zip(solids, reps):
             rep["n_faces"] += r["n_faces"]
