@@ -183,3 +183,27 @@ def test_straight_stretch_joined_tangent_to_a_curve_is_a_plane():
     assert len(right) == 1 and right[0].area == pytest.approx(25.0, rel=0.05), [f.area for f in right]
     assert right[0].bounding_box().max.Y == pytest.approx(5.0, abs=0.25)  # it ends where the arc starts
     assert "pattern" not in p  # no rotational symmetry: not folded (a 2-fold fold had averaged it with its turn)
+
+
+def test_a_gear_outline_that_builds_no_solid_gives_way_to_the_segmentation(monkeypatch):
+    """When the rebuilt gear outline cannot be extruded (here: it crosses itself), the part is still built from the
+    segmentation of its measured loop, and says why its loop is not a gear."""
+    import splatbridge.nodes.reverse.prisms as prisms_module
+    from splatbridge.nodes.reverse import gear_teeth
+
+    def crossing(t, P=None):
+        Q, runs = gear_teeth.outline_runs(t, P)
+        Q = Q.copy()
+        i0, i1 = runs[3]["idx"]
+        Q[i0 + 1:i1] *= -1  # a flank's inner points through the centre: the wire crosses the whole gear
+        return Q, runs
+
+    monkeypatch.setattr(prisms_module, "outline_runs", crossing)
+    z = 12
+    gear = gears.external_gear(z, 2.0, 5.0, bore=3.0)
+    b = prisms(_mesh([gear], ["gear"]), pixel=PIXEL)
+    p, = b.info["parts"]
+    assert p["built"] and p["is_valid"] and p["closed"]
+    assert "gears" not in p and p["not_gears"] == [{"loop": 0, "why": "its solid failed"}]
+    assert any("(gear outlines)" in r for r in p["retries"])
+    assert p["volume"] == pytest.approx(gear.volume, rel=0.01)
