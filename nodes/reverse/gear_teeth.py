@@ -7,9 +7,10 @@ free-form. The whole loop tells more: a gear's z lobes are one shape, bounded by
 the pattern's centre and by involute flanks between them, with a radial stretch below the base circle when the
 root lies inside it. That shape has five parameters (phase, tip, root and base radii, half-width at the base
 circle), fitted here to every point of the loop at once. When it explains the loop as the segmentation's own
-rule asks of a line or an arc (the 0.9 quantile of its distances within the fit tolerance) and no tooth differs
-from it (a missing tooth, a keyway cut into the rim), the loop becomes that outline: arcs on the tip and root
-circles, radial lines, and involute flanks as B-splines.
+rule asks of a line or an arc (the 0.9 quantile of its distances within the tolerance; reverse.prisms passes the
+side's scatter about its profile), the loop becomes that outline: arcs on the tip and root circles, radial lines,
+and involute flanks as B-splines. A tooth that differs from it (a missing tooth, a defect of the mesh) keeps its
+measured outline.
 
 An internal (ring) gear's tooth *spaces* are shaped like an external gear's teeth, so one model serves both:
 its lobes are whatever points outwards, tip radius outermost.
@@ -27,12 +28,12 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-# the 0.9 quantile of the loop's distances to the fitted outline must be within the fit tolerance: the rule a
-# line or an arc of the segmentation meets (prisms.ERR_QUANTILE)
+# the 0.9 quantile of the loop's distances to the fitted outline must be within the tolerance: the rule a line
+# or an arc of the segmentation meets (prisms.ERR_QUANTILE)
 ERR_QUANTILE = 0.9
 # a tooth differs from the outline when more than this share of its points lie over 2 tolerances from it; it then
 # keeps its measured shape. A tooth cut down to its root circle: ~0.5 (the test). The bridge's TSDF gears (demo and
-# the 24/15-tooth gearbox, eight gears): every other tooth at most 0.10, and 0.27-0.60 where a cavity of the mesh
+# the 24/15-tooth gearbox, ten gears): every other tooth at most 0.10, and 0.27-0.60 where a cavity of the mesh
 # opens into the rim by a planet contact
 TOOTH_MISMATCH = 0.2
 MAX_DIFFERING = 0.25  # share of the teeth that may differ (each keeps its measured shape); more: not this gear
@@ -123,8 +124,10 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
     """(fitted outline, "") or (None, why not) for the loop P about a pattern's centre and order.
 
     Start: the phase of the order-th harmonic of the radius, tip and root at the 98th and 2nd percentiles of
-    it, the base radius the best of a grid (0.5-1.0 of the tip); then Nelder-Mead on the mean squared distance
-    of the best 90 % of the points (a defect does not pull the fit)."""
+    it, the base radius from a grid (0.5-1.0 of the tip); then Nelder-Mead from the STARTS best starts and once
+    more from the best end, on the mean squared distance of the nearest FIT_SHARE of the points (a defect does
+    not pull the fit). ``tol``: the loop's 0.9-quantile distance to the outline must be within it, and each
+    tooth's points within 2 tol of it but for TOOTH_MISMATCH of them (else that tooth is ``differing``)."""
     P = np.asarray(P, float)
     centre = np.asarray(centre, float)
     if order < MIN_TEETH or len(P) < 8 * order:
