@@ -988,7 +988,9 @@ def prisms(
     info: method "prisms", parts [{part, name, prism, why (not a prism), axis, heights, loops, edges (by
     kind), surface_types, is_valid, closed, volume, area, profile_noise (half the median gap between the lower and
     the upper slices' median profiles), pattern (a folded rotational symmetry: order, centre,
-    rotation_match, scatter, unique, noise; absent when none)}], n_parts, n_prisms, is_solid (every part a valid
+    rotation_match, scatter, unique, noise; absent when none), gears (per loop rebuilt as a gear's outline: loop,
+    teeth, centre, phase, tip / root / base radii, median and 0.9-quantile error, differing teeth), not_gears
+    (per folded loop that was not: loop, why)}], n_parts, n_prisms, is_solid (every part a valid
     closed solid), is_valid, n_faces, surface_types, free_edges, area, pixel, tolerance.
     """
     V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
