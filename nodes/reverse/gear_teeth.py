@@ -211,8 +211,8 @@ def outline_runs(t: Teeth, P: np.ndarray | None = None) -> tuple[np.ndarray, lis
     per lobe a root arc, a radial line (root inside the base circle), an involute flank (free, exact points), the
     tip arc, the other flank and radial line. Runs share their end indices; the last ends at M (= 0).
 
-    The lobes in ``t.differing`` keep the loop P's own points (from mid-root to mid-root, one free-form run):
-    a missing tooth or a defect is not replaced by a tooth."""
+    The lobes in ``t.differing`` keep the loop P's own points (from mid-root to mid-root, a chain of lines every
+    MEASURED_STEP points): a missing tooth or a defect is not replaced by a tooth."""
     c, p = t.centre, t.period
     lo = min(max(t.base, t.root), t.tip)  # where the involute starts (the tip: radial flanks only)
     rhos = lo + (t.tip - lo) * (1 - np.cos(np.linspace(0, np.pi / 2, FLANK_KNOTS)))  # denser at the base
@@ -232,9 +232,11 @@ def outline_runs(t: Teeth, P: np.ndarray | None = None) -> tuple[np.ndarray, lis
 
     pieces = []  # (kind, points incl. both ends, params)
 
+    def segment(q, **extra):  # the line through the two points q
+        pieces.append(("line", q, {"params": (q[0], (q[1] - q[0]) / np.linalg.norm(q[1] - q[0])), "err": 0.0, **extra}))
+
     def line(r0, r1, ang):
-        q = pol(np.array([r0, r1]), ang)
-        pieces.append(("line", q, {"params": (q[0], (q[1] - q[0]) / np.linalg.norm(q[1] - q[0])), "err": 0.0}))
+        segment(pol(np.array([r0, r1]), ang))
 
     def root_arc(a0, a1):
         q = pol(t.root, np.linspace(a0, a1, ARC_POINTS))
@@ -257,10 +259,8 @@ def outline_runs(t: Teeth, P: np.ndarray | None = None) -> tuple[np.ndarray, lis
             # as measured: a chain of short lines (a B-spline through a defect's jagged outline can cross itself)
             cut = np.unique(np.r_[np.arange(0, len(q) - 1, MEASURED_STEP), len(q) - 1])
             for j0, j1 in zip(cut[:-1], cut[1:]):
-                seg = q[[j0, j1]]
-                if np.linalg.norm(seg[1] - seg[0]) > 1e-9:
-                    pieces.append(("line", seg, {"params": (seg[0], (seg[1] - seg[0]) / np.linalg.norm(seg[1] - seg[0])),
-                                                 "err": 0.0, "measured": True}))
+                if np.linalg.norm(q[j1] - q[j0]) > 1e-9:
+                    segment(q[[j0, j1]], measured=True)
             k = k1 + 1
             continue
         root_arc(a - p / 2, a - w_root)

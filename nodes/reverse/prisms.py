@@ -1118,13 +1118,14 @@ def prisms(
         attempts = [(f_, True) for f_ in TOL_RETRIES] * bool(teeth) + [(f_, False) for f_ in TOL_RETRIES]
         for factor, with_teeth in attempts:
             t_ = ftol * factor
-            segd = [[segment_loop(L, t_, 4 * t_, 50 * diag, line_rms * factor) for L in [outer, *holes]] for outer, holes in nested]
+            # a gear's loop is its fitted outline (copies: anchor_arcs writes into runs); the others are segmented
+            segd = [[(teeth[g_, l_][0], [dict(r) for r in teeth[g_, l_][1]]) if with_teeth and (g_, l_) in teeth
+                     else segment_loop(L, t_, 4 * t_, 50 * diag, line_rms * factor) for l_, L in enumerate([outer, *holes])]
+                    for g_, (outer, holes) in enumerate(nested)]
             anchor_arcs([lr for grp in segd for lr in grp], t_, np.deg2rad(min_arc_span_deg),
                         line_rms * factor if CONCENTRIC_LINES else math.inf)
             if SPLIT_LINE_ENDS and np.isfinite(noise) and noise <= SPLIT_MAX_NOISE * t_:
                 split_line_ends([lr for grp in segd for lr in grp], t_, 4 * t_, 50 * diag, line_rms * factor)
-            for (g_, l_), outline in teeth.items() if with_teeth else ():  # a gear's loop: its fitted outline
-                segd[g_][l_] = outline
             edges: dict[str, int] = {}
             solids = []
             try:
