@@ -368,6 +368,9 @@ PRISM_HELDOUT = [("geneva_drive", {}), ("planetary_gearbox", {"sun_teeth": 24, "
 # splice of a differing tooth), so it is no longer held out for reverse.prisms v7: this gearbox is, run through the
 # bridge only after v7 was fixed
 PRISM_HELDOUT_BRIDGE = {"sun_teeth": 21, "planet_teeth": 18, "module": 1.75, "face_width": 10.0, "sun_rotation_deg": 3.0}
+# wave 11 looked at the 21/18 and 24/15 bridge meshes' standard-gear fits (while choosing gear_standards' gate), so
+# neither is held out for reverse.prisms v8: this gearbox is, run through the bridge only after v8 was fixed
+PRISM_HELDOUT_V8 = {"sun_teeth": 27, "planet_teeth": 15, "module": 2.25, "face_width": 11.0, "sun_rotation_deg": 5.0}
 
 
 def _cad_face_type(face: dict) -> str:
@@ -452,9 +455,13 @@ def bridge_mesh(cache_dir: str, options: dict | None = None):
 
 
 def _gear_cell(part: dict) -> str:
-    """The part's loops rebuilt as gear outlines: teeth each, and how many of them kept their measured shape."""
-    cells = [f"{g['teeth']}" + (f" ({len(g['differing_teeth'])} as measured)" if g["differing_teeth"] else "")
-             for g in part.get("gears", [])]
+    """The part's loops rebuilt as gear outlines: teeth each, the standard module and surface offset (or the free
+    fit), and how many teeth kept their measured shape."""
+    cells = []
+    for g in part.get("gears", []):
+        std = g.get("standard") or {}
+        kind = (f", m {std['module']:g} offset {std['offset']:+.2f}" if "why" not in std else ", free fit") if std else ""
+        cells.append(f"{g['teeth']}{kind}" + (f" ({len(g['differing_teeth'])} as measured)" if g["differing_teeth"] else ""))
     return ", ".join(cells) or "—"
 
 
@@ -505,9 +512,12 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         opts = dict(PRISM_HELDOUT)["planetary_gearbox"]
         rep, ref_b = bridge_mesh(bridge_cache, opts)
         tag = ",".join(f"{k}={v}" for k, v in opts.items())
-        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v6; seen by v7)", rep, ref_b))
+        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v6; seen by v7, v8)", rep, ref_b))
         rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_BRIDGE)
         tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_BRIDGE.items())
+        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
+        rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_V8)
+        tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_V8.items())
         cases.append((f"gearbox {tag}, bridge TSDF mesh (held out)", rep, ref_b))
     for name, opts in PRISM_HELDOUT:
         m = tessellate(build_template(name, **opts))
@@ -517,13 +527,13 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
 
     rows, part_lines = [], []
     for label, mesh, reference in cases:
-        # the ablation in the same process: no gear outlines (v6: the folded loops segmented as any other)
-        for gear in (True, False):
-            prisms_module.GEAR_TEETH = gear
+        # the ablation in the same process: free gear fits only (v7: no standard gears)
+        for standard in (True, False):
+            prisms_module.GEAR_STANDARDS = standard
             try:
-                row, lines = prism_case(label if gear else f"{label}, no gear outlines (v6)", mesh, reference)
+                row, lines = prism_case(label if standard else f"{label}, free gear fits (v7)", mesh, reference)
             finally:
-                prisms_module.GEAR_TEETH = True
+                prisms_module.GEAR_STANDARDS = True
             print({k: v for k, v in row.items() if k != "by_type"}, flush=True)
             rows.append(row)
             part_lines += lines

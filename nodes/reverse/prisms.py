@@ -30,6 +30,10 @@ Per part (the mesh's part ids; connected components when it has one part):
    own scatter about the profile (the extraction rounds the teeth's corners; the outline keeps them sharp).
    Its flanks are involute B-splines, its tips and roots arcs, its flanks below the base circle radial lines;
    a tooth that differs from the rest (a missing tooth, a defect) keeps its measured outline.
+   A gear that is a standard one (``gear_standards.fit_standard``: ISO 53's 20° basic rack, an ISO 54 module)
+   is rebuilt as that gear: the extraction offsets the surface (the bridge's TSDF: teeth 0.1-0.2 mm thin, tips
+   0.5 mm low), which the free fit takes as the gear's shape; the standard outline offset by a fitted distance
+   must explain the loop within the same tolerance, and is built without the offset.
 4. **Solid.** Edges meet at shared junction points (curve intersections, or projections), the outer wire
    and the hole wires make a planar face, extruded between the cap heights: a closed solid by construction.
    Extruded B-spline edges give surfaces of linear extrusion, converted to B-spline surfaces
@@ -51,8 +55,10 @@ from scipy.spatial import cKDTree
 from splatbridge import InputError, NodeError, node, progress
 from splatbridge.artifacts import BRep, Mesh, Primitives, SurfaceSamples
 
+from ..mesh.io import UNIT_TO_MM
 from .brep import _area, _faces_of, _frame, _surface_type
 from .brep import brep as reverse_brep
+from .gear_standards import fit_standard
 from .gear_teeth import fit_teeth, outline_runs
 from .patterns import fold_profile
 
@@ -289,6 +295,7 @@ DENOISE_BAND = 3.0  # the median field is exact where it lies within this many t
 FOLD_PATTERNS = True
 FOLDED_TOLERANCE = 0.5
 GEAR_TEETH = True  # a folded loop that fits an involute gear's outline is rebuilt as it (gear_teeth.fit_teeth)
+GEAR_STANDARDS = True  # ... and as the standard gear it is, when it is one (gear_standards.fit_standard)
 
 
 def _slice2d(V, F, N, d, x, y, h, face_label, lo, hi, px):
@@ -966,7 +973,7 @@ def part_axis_and_caps(N, A, C, *, tol, cap_cos, side_sin):
     return d, info, None
 
 
-@node("reverse.prisms", version="7", requires=("build123d",))
+@node("reverse.prisms", version="8", requires=("build123d",))
 def prisms(
     mesh: Mesh,
     primitives: Primitives | None = None,
@@ -989,7 +996,8 @@ def prisms(
     kind), surface_types, is_valid, closed, volume, area, profile_noise (half the median gap between the lower and
     the upper slices' median profiles), pattern (a folded rotational symmetry: order, centre,
     rotation_match, scatter, unique, noise; absent when none), gears (per loop rebuilt as a gear's outline: loop,
-    teeth, centre, phase, tip / root / base radii, median and 0.9-quantile error, differing teeth), not_gears
+    teeth, centre, phase, tip / root / base radii, median and 0.9-quantile error, differing teeth, standard: the
+    ISO gear tried (module mm, offset, rms_ratio, q90_error, why when not taken)), not_gears
     (per folded loop that was not: loop, why)}], n_parts, n_prisms, is_solid (every part a valid
     closed solid), is_valid, n_faces, surface_types, free_edges, area, pixel, tolerance.
     """
@@ -1001,6 +1009,7 @@ def prisms(
     diag = _diag(V)
     if diag <= 0:
         raise InputError("reverse.prisms: input 'mesh' is degenerate (zero-size bounding box)")
+    mm_per_unit = UNIT_TO_MM.get(mesh.units)  # standard gear modules are in mm (None: units unknown, no standards)
     T = V[F]
     N, A = _tri_normals(T)
     if A.sum() <= 0:
@@ -1108,8 +1117,12 @@ def prisms(
                     # rounds a gear's corners (the bridge's TSDF: by ~0.5 mm), which the model keeps sharp
                     fitted, why_not = fit_teeth(L, info["pattern"]["centre"], info["pattern"]["order"], side_tol)
                     if fitted is not None:
+                        standard = {}
+                        if GEAR_STANDARDS and mm_per_unit is not None:  # a hole's teeth point inwards: a ring
+                            snapped, standard = fit_standard(L, fitted, side_tol, internal=l_ > 0, mm_per_unit=mm_per_unit)
+                            fitted = snapped or fitted
                         teeth[g_, l_] = outline_runs(fitted, L)
-                        info.setdefault("gears", []).append({"loop": l_, **fitted.info()})
+                        info.setdefault("gears", []).append({"loop": l_, **fitted.info(), **({"standard": standard} if standard else {})})
                     elif not why_not.startswith("depth"):
                         info.setdefault("not_gears", []).append({"loop": l_, "why": why_not})
         failures = []

@@ -45,6 +45,10 @@ def test_small_gear_is_one_closed_solid_with_bspline_flanks():
     assert g["tip_radius"] == pytest.approx(r + gears.ADDENDUM * m, abs=0.02)
     assert g["root_radius"] == pytest.approx(r - gears.DEDENDUM * m, abs=0.02)
     assert g["base_radius"] == pytest.approx(r * np.cos(gears.PRESSURE_ANGLE), abs=0.1)
+    # ... and it is the ISO 53 gear of module 2 (v8), on the CAD's surface (no offset)
+    assert "why" not in g["standard"] and g["standard"]["module"] == m, g["standard"]
+    assert abs(g["standard"]["offset"]) < 0.01
+    assert g["base_radius"] == pytest.approx(r * np.cos(gears.PRESSURE_ANGLE), abs=1e-4)
     assert p["heights"] == pytest.approx([0.0, w], abs=1e-6)
     assert abs(abs(p["axis"][2]) - 1) < 1e-9
 

@@ -1,0 +1,160 @@
+"""A fitted gear outline snapped to a standard gear: ISO 53's basic rack and ISO 54's modules.
+
+Why. An extracted surface is offset from the part it came from: the bridge's TSDF meshes lie 0.1-0.5 mm inside
+the CAD. A free fit of a gear's five parameters (``gear_teeth.fit_teeth``) takes that offset as the gear's shape:
+the demo's tips come out 0.5 mm low and its roots 0.2-0.3 mm deep, and the rebuilt faces' boundaries move by as
+much. With the CAD's own circles and tooth width (the free fit's centre and phase kept) the demo's B-rep gets a
+face-type accuracy of 0.972 instead of 0.900. A standard gear has one outline per tooth count and module:
+
+- ISO 53's basic rack: pressure angle 20°, addendum 1 module, dedendum 1.25 modules; the involute of the base
+  circle ``m z cos 20° / 2``; a tooth as wide as a space on the pitch circle ``m z / 2`` (no backlash).
+- An internal (ring) gear: its tooth spaces have an external gear's teeth's shape, its root circle is
+  ``m (z/2 + 1.25)``. Its tip (inner) circle stays free: rings are often cut short of ``m (z/2 - 1)`` to clear
+  the pinion (nodes/cad/gears does).
+- The modules of ISO 54 (and DIN 780 under 1 mm), ``MODULES``, in mm.
+
+For each listed module near the free fit's, the loop is fitted by that outline moved along its normal by a distance
+d (the surface's offset), over the phase and d (and a ring's tip circle). The module and d are told apart by the
+list: the demo's eroded module-2 gears fit a free module of 1.93-1.96 with d ~ 0 as well as module 2 with d ~ -0.15,
+but 1.75 and 2.25 fit 3-4x worse. The best module is the gear when the offset outline meets the free fit's own
+rule (the loop's 0.9-quantile distance within the tolerance) and |d| is within ``MAX_OFFSET`` tolerances. The
+rebuilt outline is the standard gear itself, d = 0: d is reported, not built.
+
+Limits. The pressure angle is not measured: on the demo's TSDF gears 25° fits better than the true 20° (the
+rounded tips look steeper), so only ISO 53's 20° is tried. A 14.5° or 25° gear, an unlisted module or a profile
+shift over the tolerance miss the rule and keep the free fit; a profile shift within it (under MAX_OFFSET
+tolerances of offset) is taken as an offset surface. Backlash, a tooth thinned by a few hundredths of a module,
+becomes part of d.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.spatial import cKDTree
+
+from .gear_teeth import (ERR_QUANTILE, FIT_POINTS, FIT_SHARE, MAX_DIFFERING, MODEL_SAMPLES, TOOTH_MISMATCH, Teeth,
+                         _wedge, involute)
+
+PRESSURE_ANGLE = 20.0  # degrees, ISO 53
+ADDENDUM = 1.0  # ISO 53 basic rack, modules
+DEDENDUM = 1.25
+# ISO 54 (series I and II) and, under 1 mm, DIN 780's modules, mm
+MODULES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.125, 1.25, 1.375, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0,
+           4.5, 5.0, 5.5, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0, 16.0, 18.0, 20.0, 22.0, 25.0, 28.0, 32.0, 36.0,
+           40.0, 45.0, 50.0)
+# the listed modules tried: within this relative distance of the free fit's (its tip and root circles). The
+# demo's eroded gears give 1.93-1.96 for module 2; a neighbour in the list lies 6-13 % away
+MODULE_RANGE = 0.15
+# the fitted offset may be at most this share of the tolerance: a larger one is more than the surface's scatter hides,
+# and more likely another gear (a profile shift of 0.2 module, an undersized tooth: the test). The bridge's TSDF
+# gears: -0.11 to -0.17 mm against tolerances of 0.38-0.46 mm (the rings: under 0.02)
+MAX_OFFSET = 0.5
+
+
+def standard_teeth(centre, order: int, phase: float, module: float, internal: bool = False,
+                   inner: float | None = None) -> Teeth:
+    """The outline of an ISO 53 gear in ``gear_teeth``'s model: lobes are an external gear's teeth, an internal
+    gear's tooth spaces (``inner``: its tip circle, default ``m (z/2 - 1)``)."""
+    m, z, a = float(module), int(order), math.radians(PRESSURE_ANGLE)
+    r = m * z / 2
+    if internal:
+        tip, root = r + DEDENDUM * m, (r - ADDENDUM * m if inner is None else float(inner))
+    else:
+        tip, root = r + ADDENDUM * m, r - DEDENDUM * m
+    return Teeth(np.asarray(centre, float), z, float(phase), tip, root, r * math.cos(a),
+                 math.pi / (2 * z) + float(involute(a)))
+
+
+def _offset_lobe(t: Teeth, d: float, m: int = MODEL_SAMPLES) -> np.ndarray:
+    """Half a lobe of the outline (wedge frame, lobe centre on +x), each point moved by d along its normal out of
+    the lobe: the tip arc, the flank down to the root, the root arc to the half period."""
+    p = t.period
+    wa, wf = float(t.half_width(t.tip)), float(t.half_width(t.root))
+    rho_f = np.linspace(t.tip, t.root, m)
+    u_t = np.linspace(0.0, max(wa, 0.0), m // 3)
+    u_r = np.linspace(min(max(wf, 0.0), p / 2), p / 2, m // 3)
+    rho = np.r_[np.full(len(u_t), t.tip), rho_f, np.full(len(u_r), t.root)]
+    u = np.r_[u_t, t.half_width(rho_f), u_r]
+    L = np.c_[rho * np.cos(u), rho * np.sin(u)]
+    tg = np.gradient(L, axis=0)
+    n = np.c_[tg[:, 1], -tg[:, 0]]  # the right of the traversal: out of the lobe
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return L + d * n
+
+
+def offset_distances(t: Teeth, d: float, P: np.ndarray) -> np.ndarray:
+    """Each point's distance to the outline offset by d."""
+    return cKDTree(_offset_lobe(t, d)).query(_wedge(P, t.centre, t.phase, t.order))[0]
+
+
+def _trimmed(e: np.ndarray) -> float:
+    e2 = e ** 2
+    k = int(FIT_SHARE * len(e2))
+    return float(np.partition(e2, k)[:k].mean())
+
+
+def fit_standard(P: np.ndarray, free: Teeth, tol: float, internal: bool,
+                 mm_per_unit: float = 1.0) -> tuple[Teeth | None, dict]:
+    """(the standard gear, what was found) or (None, what was found and why not) for the loop P whose free fit is
+    ``free`` (``gear_teeth.fit_teeth``).
+
+    Each listed module within MODULE_RANGE of the free fit's: Nelder-Mead over (phase, d[, inner]) from the free
+    fit's phase (and tip circle) and d = 0, on the trimmed mean squared distance to the outline offset by d. The
+    best module is taken if the offset outline's 0.9-quantile distance is within the tolerance and |d| within
+    MAX_OFFSET of it. Lengths are
+    in the loop's units, ``mm_per_unit`` mm each (the modules are in mm); ``found["module"]`` is in mm."""
+    P = np.asarray(P, float)
+    Q = P[np.linspace(0, len(P) - 1, min(len(P), FIT_POINTS)).round().astype(int)]
+    z, c = free.order, free.centre
+    free_e = free.errors if free.errors is not None else offset_distances(free, 0.0, P)
+    if internal:  # a ring's root circle alone: m (z/2 + 1.25); its tip circle is free
+        m0 = free.tip / (z / 2 + DEDENDUM)
+    else:  # tip + root = m (z - 0.25)
+        m0 = (free.tip + free.root) / (z - (DEDENDUM - ADDENDUM))
+    m0 *= mm_per_unit
+    candidates = [m for m in MODULES if abs(m / m0 - 1) <= MODULE_RANGE]
+    if not candidates:
+        return None, {"module": round(m0, 5), "why": f"no standard module within {100 * MODULE_RANGE:g} % of {m0:.4g} mm"}
+
+    def model(x, m):
+        return standard_teeth(c, z, float(x[0]), m / mm_per_unit, internal, float(x[2]) if internal else None)
+
+    def cost(x, m):
+        t = model(x, m)
+        if not (0 < t.root < t.tip and float(t.half_width(t.tip)) > 0 and float(t.half_width(t.root)) < t.period / 2):
+            return 1e30
+        return _trimmed(offset_distances(t, float(x[1]), Q))
+
+    x0 = np.array([free.phase, 0.0] + ([free.root] if internal else []))
+    step = np.array([free.period / 40, 0.1 * tol] + ([0.1 * tol] if internal else []))
+    n = len(x0)
+    fits = []
+    for m in candidates:
+        res = minimize(cost, x0, args=(m,), method="Nelder-Mead", options=dict(
+            initial_simplex=np.vstack([x0] + [x0 + np.eye(n)[i] * step[i] for i in range(n)]),
+            xatol=1e-7, fatol=1e-12, maxiter=2000, maxfev=2000))
+        fits.append((float(res.fun), m, np.asarray(res.x)))
+    f, m, x = min(fits, key=lambda s: s[0])
+    t = model(x, m)
+    d = float(x[1])
+    e = offset_distances(t, d, P)
+    q = float(np.quantile(e, ERR_QUANTILE))
+    found = {"module": m, "offset": round(-d if internal else d, 5),
+             "rms_ratio": round(math.sqrt(_trimmed(e) / max(_trimmed(free_e), 1e-300)), 4), "q90_error": round(q, 5)}
+    if q > tol:
+        return None, {**found, "why": f"its 0.9-quantile distance {q:.4g} exceeds the tolerance {tol:.4g}"}
+    if abs(d) > MAX_OFFSET * tol:
+        return None, {**found, "why": f"the surface would be offset by {abs(d):.4g}, over {MAX_OFFSET:g} tolerances "
+                                      f"({MAX_OFFSET * tol:.4g})"}
+    t.errors = e
+    d_ = P - c
+    p = t.period
+    lobe = np.floor(((np.arctan2(d_[:, 1], d_[:, 0]) - t.phase + p / 2) % (2 * math.pi)) / p).astype(int) % z
+    off = np.bincount(lobe, weights=(e > 2 * tol).astype(float), minlength=z) / np.maximum(np.bincount(lobe, minlength=z), 1)
+    t.differing = [int(k) for k in np.flatnonzero(off > TOOTH_MISMATCH)]
+    if len(t.differing) > MAX_DIFFERING * z:
+        return None, {**found, "why": f"{len(t.differing)} of {z} teeth differ from the standard outline"}
+    return t, found
