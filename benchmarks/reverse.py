@@ -369,8 +369,13 @@ PRISM_HELDOUT = [("geneva_drive", {}), ("planetary_gearbox", {"sun_teeth": 24, "
 # bridge only after v7 was fixed
 PRISM_HELDOUT_BRIDGE = {"sun_teeth": 21, "planet_teeth": 18, "module": 1.75, "face_width": 10.0, "sun_rotation_deg": 3.0}
 # wave 11 looked at the 21/18 and 24/15 bridge meshes' standard-gear fits (while choosing gear_standards' gate), so
-# neither is held out for reverse.prisms v8: this gearbox is, run through the bridge only after v8 was fixed
-PRISM_HELDOUT_V8 = {"sun_teeth": 27, "planet_teeth": 15, "module": 2.25, "face_width": 11.0, "sun_rotation_deg": 5.0}
+# neither is held out for reverse.prisms v8. This gearbox was, until its planet 1 (a neighbour's piece fused to two
+# teeth) set gear_teeth's per-lobe start and its gate over the rebuilt teeth
+PRISM_SEEN_V8 = {"sun_teeth": 27, "planet_teeth": 15, "module": 2.25, "face_width": 11.0, "sun_rotation_deg": 5.0}
+# ... and so was this one, until its ring (folded about a centre 0.84 mm off) set the fold's side-share check
+PRISM_SEEN_V8_FOLD = {"sun_teeth": 18, "planet_teeth": 21, "module": 1.25, "face_width": 8.0, "sun_rotation_deg": 9.0}
+# held out for v8: run through the bridge only after v8 was fixed
+PRISM_HELDOUT_V8 = {"sun_teeth": 22, "planet_teeth": 20, "module": 2.0, "face_width": 9.0, "sun_rotation_deg": 6.0}
 
 
 def _cad_face_type(face: dict) -> str:
@@ -516,6 +521,12 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
         rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_BRIDGE)
         tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_BRIDGE.items())
         cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
+        rep, ref_b = bridge_mesh(bridge_cache, PRISM_SEEN_V8)
+        tag = ",".join(f"{k}={v}" for k, v in PRISM_SEEN_V8.items())
+        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
+        rep, ref_b = bridge_mesh(bridge_cache, PRISM_SEEN_V8_FOLD)
+        tag = ",".join(f"{k}={v}" for k, v in PRISM_SEEN_V8_FOLD.items())
+        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
         rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_V8)
         tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_V8.items())
         cases.append((f"gearbox {tag}, bridge TSDF mesh (held out)", rep, ref_b))
@@ -527,11 +538,11 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
 
     rows, part_lines = [], []
     for label, mesh, reference in cases:
-        # the ablation in the same process: free gear fits only (v7: no standard gears)
+        # the ablation in the same process: free gear fits only (v8 without standard gears)
         for standard in (True, False):
             prisms_module.GEAR_STANDARDS = standard
             try:
-                row, lines = prism_case(label if standard else f"{label}, free gear fits (v7)", mesh, reference)
+                row, lines = prism_case(label if standard else f"{label}, free gear fits only", mesh, reference)
             finally:
                 prisms_module.GEAR_STANDARDS = True
             print({k: v for k, v in row.items() if k != "by_type"}, flush=True)

@@ -17,7 +17,7 @@ For each listed module near the free fit's, the loop is fitted by that outline m
 d (the surface's offset), over the phase and d (and a ring's tip circle). The module and d are told apart by the
 list: the demo's eroded module-2 gears fit a free module of 1.93-1.96 with d ~ 0 as well as module 2 with d ~ -0.15,
 but 1.75 and 2.25 fit 3-4x worse. The best module is the gear when the offset outline meets the free fit's own
-rule (the loop's 0.9-quantile distance within the tolerance) and |d| is within ``MAX_OFFSET`` tolerances. The
+rule (``gear_teeth.gate``: the 0.9-quantile distance of the teeth it rebuilds within the tolerance) and |d| is within ``MAX_OFFSET`` tolerances. The
 rebuilt outline is the standard gear itself, d = 0: d is reported, not built.
 
 Limits. The pressure angle is not measured: on the demo's TSDF gears 25° fits better than the true 20° (the
@@ -35,8 +35,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-from .gear_teeth import (ERR_QUANTILE, FIT_POINTS, FIT_SHARE, MAX_DIFFERING, MODEL_SAMPLES, TOOTH_MISMATCH, Teeth,
-                         _wedge, involute)
+from .gear_teeth import ERR_QUANTILE, FIT_POINTS, FIT_SHARE, MODEL_SAMPLES, Teeth, _lobes, _wedge, gate, involute
 
 PRESSURE_ANGLE = 20.0  # degrees, ISO 53
 ADDENDUM = 1.0  # ISO 53 basic rack, modules
@@ -103,8 +102,7 @@ def fit_standard(P: np.ndarray, free: Teeth, tol: float, internal: bool,
 
     Each listed module within MODULE_RANGE of the free fit's: Nelder-Mead over (phase, d[, inner]) from the free
     fit's phase (and tip circle) and d = 0, on the trimmed mean squared distance to the outline offset by d. The
-    best module is taken if the offset outline's 0.9-quantile distance is within the tolerance and |d| within
-    MAX_OFFSET of it. Lengths are
+    best module is taken if the offset outline passes ``gear_teeth.gate`` and |d| is within MAX_OFFSET tolerances. Lengths are
     in the loop's units, ``mm_per_unit`` mm each (the modules are in mm); ``found["module"]`` is in mm."""
     P = np.asarray(P, float)
     Q = P[np.linspace(0, len(P) - 1, min(len(P), FIT_POINTS)).round().astype(int)]
@@ -141,20 +139,14 @@ def fit_standard(P: np.ndarray, free: Teeth, tol: float, internal: bool,
     t = model(x, m)
     d = float(x[1])
     e = offset_distances(t, d, P)
-    q = float(np.quantile(e, ERR_QUANTILE))
+    t.errors = e
     found = {"module": m, "offset": round(-d if internal else d, 5),
-             "rms_ratio": round(math.sqrt(_trimmed(e) / max(_trimmed(free_e), 1e-300)), 4), "q90_error": round(q, 5)}
-    if q > tol:
-        return None, {**found, "why": f"its 0.9-quantile distance {q:.4g} exceeds the tolerance {tol:.4g}"}
+             "rms_ratio": round(math.sqrt(_trimmed(e) / max(_trimmed(free_e), 1e-300)), 4)}
+    why = gate(t, P, tol, "the standard outline")
+    found["q90_error"] = round(float(np.quantile(e[~np.isin(_lobes(t, P), t.differing)], ERR_QUANTILE)), 5)
+    if why:
+        return None, {**found, "why": why}
     if abs(d) > MAX_OFFSET * tol:
         return None, {**found, "why": f"the surface would be offset by {abs(d):.4g}, over {MAX_OFFSET:g} tolerances "
                                       f"({MAX_OFFSET * tol:.4g})"}
-    t.errors = e
-    d_ = P - c
-    p = t.period
-    lobe = np.floor(((np.arctan2(d_[:, 1], d_[:, 0]) - t.phase + p / 2) % (2 * math.pi)) / p).astype(int) % z
-    off = np.bincount(lobe, weights=(e > 2 * tol).astype(float), minlength=z) / np.maximum(np.bincount(lobe, minlength=z), 1)
-    t.differing = [int(k) for k in np.flatnonzero(off > TOOTH_MISMATCH)]
-    if len(t.differing) > MAX_DIFFERING * z:
-        return None, {**found, "why": f"{len(t.differing)} of {z} teeth differ from the standard outline"}
     return t, found

@@ -7,10 +7,10 @@ free-form. The whole loop tells more: a gear's z lobes are one shape, bounded by
 the pattern's centre and by involute flanks between them, with a radial stretch below the base circle when the
 root lies inside it. That shape has five parameters (phase, tip, root and base radii, half-width at the base
 circle), fitted here to every point of the loop at once. When it explains the loop as the segmentation's own
-rule asks of a line or an arc (the 0.9 quantile of its distances within the tolerance; reverse.prisms passes the
-side's scatter about its profile), the loop becomes that outline: arcs on the tip and root circles, radial lines,
-and involute flanks as B-splines. A tooth that differs from it (a missing tooth, a defect of the mesh) keeps its
-measured outline.
+rule asks of a line or an arc (the 0.9 quantile of its teeth's distances within the tolerance; reverse.prisms passes
+the side's scatter about its profile), the loop becomes that outline: arcs on the tip and root circles, radial
+lines, and involute flanks as B-splines. A tooth that differs from it (a missing tooth, a defect of the mesh, a
+neighbour's piece fused to it) keeps its measured outline and is left out of that quantile.
 
 An internal (ring) gear's tooth *spaces* are shaped like an external gear's teeth, so one model serves both:
 its lobes are whatever points outwards, tip radius outermost.
@@ -123,25 +123,28 @@ def _valid(t: Teeth) -> bool:
 def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | None, str]:
     """(fitted outline, "") or (None, why not) for the loop P about a pattern's centre and order.
 
-    Start: the phase of the order-th harmonic of the radius, tip and root at the 98th and 2nd percentiles of
-    it, the base radius from a grid (0.5-1.0 of the tip); then Nelder-Mead from the STARTS best starts and once
-    more from the best end, on the mean squared distance of the nearest FIT_SHARE of the points (a defect does
-    not pull the fit). ``tol``: the loop's 0.9-quantile distance to the outline must be within it, and each
-    tooth's points within 2 tol of it but for TOOTH_MISMATCH of them (else that tooth is ``differing``)."""
+    Start: the phase of the order-th harmonic of the radius, tip and root at the median over the lobes of their
+    98th and 2nd radius percentiles, the base radius from a grid (0.5-1.0 of the tip); then Nelder-Mead from the
+    STARTS best starts and once more from the best end, on the mean squared distance of the nearest FIT_SHARE of
+    the points (a defect does not pull the fit). ``tol``: see ``gate``."""
     P = np.asarray(P, float)
     centre = np.asarray(centre, float)
     if order < MIN_TEETH or len(P) < 8 * order:
         return None, f"{order} lobes on {len(P)} points"
     d = P - centre
     r = np.linalg.norm(d, axis=1)
-    tip, root = float(np.percentile(r, 98)), float(np.percentile(r, 2))
-    if tip - root < MIN_DEPTH * tol:
-        return None, f"depth {tip - root:.4g} under {MIN_DEPTH:g} tolerances"
-    Q = P[np.linspace(0, len(P) - 1, min(len(P), FIT_POINTS)).round().astype(int)]
     ds = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
     z = np.sum(ds * (r - r.mean()) * np.exp(-1j * order * np.arctan2(d[:, 1], d[:, 0])))
     phase = float(-np.angle(z) / order)
     p = 2 * math.pi / order
+    lobe = np.floor(((np.arctan2(d[:, 1], d[:, 0]) - phase + p / 2) % (2 * math.pi)) / p).astype(int) % order
+    # tip and root: the median over the lobes of each lobe's 98th / 2nd radius percentile (a piece of a neighbour fused
+    # to a few teeth, as where the held-out TSDF gearbox's planet touches the sun, does not move them)
+    per_lobe = [np.percentile(r[lobe == k], [98, 2]) for k in range(order) if np.any(lobe == k)]
+    tip, root = (float(v) for v in np.median(per_lobe, axis=0))
+    if tip - root < MIN_DEPTH * tol:
+        return None, f"depth {tip - root:.4g} under {MIN_DEPTH:g} tolerances"
+    Q = P[np.linspace(0, len(P) - 1, min(len(P), FIT_POINTS)).round().astype(int)]
     mid = 0.5 * (tip + root)
     W = _wedge(P, centre, phase, order)
     band = np.abs(r - mid) < 0.1 * (tip - root)
@@ -182,16 +185,32 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
     best = min(best, descend(best[1]), key=lambda s: s[0])
     t = teeth(best[1])
     t.errors = distances(t, P)
-    q = float(np.quantile(t.errors, ERR_QUANTILE))
-    if q > tol:
-        return None, f"the outline's 0.9-quantile distance {q:.4g} exceeds the tolerance {tol:.4g}"
-    lobe = np.floor(((np.arctan2(d[:, 1], d[:, 0]) - t.phase + p / 2) % (2 * math.pi)) / p).astype(int) % order
-    off = np.bincount(lobe, weights=(t.errors > 2 * tol).astype(float), minlength=order) / np.maximum(
-        np.bincount(lobe, minlength=order), 1)
+    why = gate(t, P, tol)
+    return (None, why) if why else (t, "")
+
+
+def _lobes(t: Teeth, P: np.ndarray) -> np.ndarray:
+    """The lobe each point of P lies in (0 .. order-1, lobe 0 centred at the phase)."""
+    d = np.asarray(P, float) - t.centre
+    p = t.period
+    return np.floor(((np.arctan2(d[:, 1], d[:, 0]) - t.phase + p / 2) % (2 * math.pi)) / p).astype(int) % t.order
+
+
+def gate(t: Teeth, P: np.ndarray, tol: float, what: str = "the fitted outline") -> str:
+    """Why the outline ``t`` (its ``errors`` on P set) does not explain the loop P, or "" when it does; sets
+    ``t.differing``. A tooth with over TOOTH_MISMATCH of its points more than 2 tol off differs (it keeps its
+    measured outline); at most MAX_DIFFERING of the teeth may; the others' 0.9-quantile distance must be within tol
+    (the rebuilt teeth are the ones the outline has to explain)."""
+    lobe = _lobes(t, P)
+    off = np.bincount(lobe, weights=(t.errors > 2 * tol).astype(float), minlength=t.order) / np.maximum(
+        np.bincount(lobe, minlength=t.order), 1)
     t.differing = [int(k) for k in np.flatnonzero(off > TOOTH_MISMATCH)]
-    if len(t.differing) > MAX_DIFFERING * order:
-        return None, f"{len(t.differing)} of {order} teeth differ from the fitted outline"
-    return t, ""
+    if len(t.differing) > MAX_DIFFERING * t.order:
+        return f"{len(t.differing)} of {t.order} teeth differ from {what}"
+    q = float(np.quantile(t.errors[~np.isin(lobe, t.differing)], ERR_QUANTILE))
+    if q > tol:
+        return f"{what}'s 0.9-quantile distance {q:.4g} exceeds the tolerance {tol:.4g}"
+    return ""
 
 
 def _crossing(P: np.ndarray, centre: np.ndarray, angle: float, radius: float) -> int:

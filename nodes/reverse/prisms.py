@@ -26,7 +26,7 @@ Per part (the mesh's part ids; connected components when it has one part):
    below the base circle, tangent to the involute).
    **Gears.** A folded loop with involute teeth is rebuilt as a gear's outline instead
    (``gear_teeth.fit_teeth``): tip and root circles about the pattern's centre, the base circle and a tooth's
-   half-width fitted to the whole loop, kept when the loop's 0.9-quantile distance to it is within the side's
+   half-width fitted to the whole loop, kept when its teeth's 0.9-quantile distance to it is within the side's
    own scatter about the profile (the extraction rounds the teeth's corners; the outline keeps them sharp).
    Its flanks are involute B-splines, its tips and roots arcs, its flanks below the base circle radial lines;
    a tooth that differs from the rest (a missing tooth, a defect) keeps its measured outline.
@@ -294,6 +294,8 @@ DENOISE_BAND = 3.0  # the median field is exact where it lies within this many t
 # held-out TSDF mesh 0.741, but the held-out geneva_drive 0.882 -> 0.857 (its locking arcs span under 90°)
 FOLD_PATTERNS = True
 FOLDED_TOLERANCE = 0.5
+FOLD_SIDE_LOSS = 0.15  # a fold is rejected when it leaves this share less of the part's side area on the profile (the TSDF
+# gears of four bridge gearboxes: 0-5.3 % less for the right fold; a ring folded about a centre 0.84 mm off: 33 %)
 GEAR_TEETH = True  # a folded loop that fits an involute gear's outline is rebuilt as it (gear_teeth.fit_teeth)
 GEAR_STANDARDS = True  # ... and as the standard gear it is, when it is one (gear_standards.fit_standard)
 
@@ -995,7 +997,8 @@ def prisms(
     info: method "prisms", parts [{part, name, prism, why (not a prism), axis, heights, loops, edges (by
     kind), surface_types, is_valid, closed, volume, area, profile_noise (half the median gap between the lower and
     the upper slices' median profiles), pattern (a folded rotational symmetry: order, centre,
-    rotation_match, scatter, unique, noise; absent when none), gears (per loop rebuilt as a gear's outline: loop,
+    rotation_match, scatter, unique, noise, side_share (unfolded, folded), rejected (why the fold was not taken); absent
+    when none), gears (per loop rebuilt as a gear's outline: loop,
     teeth, centre, phase, tip / root / base radii, median and 0.9-quantile error, differing teeth, standard: the
     ISO gear tried (module mm, offset, rms_ratio, q90_error, why when not taken)), not_gears
     (per folded loop that was not: loop, why)}], n_parts, n_prisms, is_solid (every part a valid
@@ -1088,13 +1091,23 @@ def prisms(
             # is the noise left. A turn by one period must map the outline onto itself within the fit tolerance
             ffold, pattern = fold_profile(fmed, lo, pxp, nested, dband, max_mismatch=ftol)
             if pattern is not None:
-                nested = nest_loops(field_loops(ffold, lo, pxp), min_area=(10 * pxp) ** 2) or nested
+                folded = nest_loops(field_loops(ffold, lo, pxp), min_area=(10 * pxp) ** 2) or nested
+                fit_f = side_fit(folded)
+                # the folded profile must stay on the part's side: a fold about a wrong centre smears the outline
+                # (the held-out bridge gearbox's ring: centre 0.84 mm off, 0.93 of its area on the side -> 0.71)
+                share = (float(A[fi][on_side].sum()), float(A[fi][fit_f[1]].sum()))
+                pattern = {**pattern, "side_share": [round(v / float(A[fi].sum()), 4) for v in share]}
                 info["pattern"] = {k: round(v, 5) if isinstance(v, float) else v for k, v in pattern.items()}
-                noise = min(noise, pattern["noise"])
-                dprof, on_side, ftol = side_fit(nested)
-                side_tol = ftol
-                if tolerance is None:
-                    ftol = max(1.5 * pxp, FOLDED_TOLERANCE * ftol)
+                if share[1] < (1 - FOLD_SIDE_LOSS) * share[0]:
+                    info["pattern"]["rejected"] = (f"the folded profile leaves {pattern['side_share'][1]:.3f} of the "
+                                                   f"area on the side, against {pattern['side_share'][0]:.3f} unfolded")
+                else:
+                    nested = folded
+                    noise = min(noise, pattern["noise"])
+                    dprof, on_side, ftol = fit_f
+                    side_tol = ftol
+                    if tolerance is None:
+                        ftol = max(1.5 * pxp, FOLDED_TOLERANCE * ftol)
         line_rms = max(LINE_RMS_NOISE * noise, LINE_RMS_FLOOR * pxp) if np.isfinite(noise) else math.inf
         info["line_rms"] = line_rms
         info["fit_tolerance"] = ftol
@@ -1110,7 +1123,7 @@ def prisms(
         to3d = _To3D(hb * d, x, y, d)
         info.update(prism=True)
         teeth = {}  # (profile, loop) -> the loop rebuilt as a gear's outline
-        if GEAR_TEETH and "pattern" in info:
+        if GEAR_TEETH and "pattern" in info and "rejected" not in info["pattern"]:
             for g_, (outer, holes) in enumerate(nested):
                 for l_, L in enumerate([outer, *holes]):
                     # the outline must explain the loop within the surface's own scatter about it: the extraction

@@ -104,3 +104,21 @@ def test_lobes_that_are_not_involute_teeth_are_not_a_gear():
         assert t is None and "exceeds the tolerance" in why, why
     t, why = fit_teeth(np.c_[10 * np.cos(th), 10 * np.sin(th)], (0.0, 0.0), 12, tol=0.05)  # a bore
     assert t is None and why.startswith("depth")
+
+
+def test_a_piece_fused_onto_two_teeth_leaves_the_others_rebuilt():
+    # a TSDF mesh can fuse a neighbour's piece to a gear where the two touch (the held-out bridge gearbox's planet):
+    # the loop then reaches 4-6 mm past the tip circle over two teeth
+    P = _noisy(_outline(gears.external_gear(Z, M, 5.0)), 0.03, seed=7)
+    r_tip = gears.pitch_radius(Z, M) + gears.ADDENDUM * M
+    a = np.arctan2(P[:, 1], P[:, 0])
+    p = 2 * math.pi / Z
+    on = (a > -p / 2) & (a < 1.5 * p)  # teeth 0 and 1
+    bump = r_tip + 5.0 * np.sin(np.pi * (a[on] + p / 2) / (2 * p))
+    r = np.linalg.norm(P[on], axis=1)
+    P[on] *= (np.maximum(r, bump) / r)[:, None]
+    t, why = fit_teeth(P, (0.0, 0.0), Z, tol=0.15)
+    assert t is not None, why
+    assert set(t.differing) >= {0, 1} and len(t.differing) <= 3, t.differing
+    assert t.tip == pytest.approx(r_tip, abs=0.05)
+    assert t.root == pytest.approx(gears.pitch_radius(Z, M) - gears.DEDENDUM * M, abs=0.05)

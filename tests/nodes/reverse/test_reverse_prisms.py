@@ -211,3 +211,28 @@ def test_a_gear_outline_that_builds_no_solid_gives_way_to_the_segmentation(monke
     assert "gears" not in p and p["not_gears"] == [{"loop": 0, "why": "its solid failed"}]
     assert any("(gear outlines)" in r for r in p["retries"])
     assert p["volume"] == pytest.approx(gear.volume, rel=0.01)
+
+
+def test_a_fold_that_moves_the_profile_off_the_side_is_rejected(monkeypatch):
+    """A fold that moves the profile off the part's side is not taken (the held-out bridge gearbox's ring, folded
+    about a centre 0.84 mm off, kept 0.50 of its area on the side against 0.75 unfolded): here the folded field comes
+    back shifted by 2 mm; the fold is rejected and the gear built from its unfolded profile."""
+    import splatbridge.nodes.reverse.prisms as prisms_module
+
+    real = prisms_module.fold_profile
+
+    def shifted(f, lo, px, *args, **kwargs):
+        g, info = real(f, lo, px, *args, **kwargs)
+        return np.roll(g, int(round(2.0 / px)), axis=1), info
+
+    monkeypatch.setattr(prisms_module, "fold_profile", shifted)
+    z, m, w = 12, 2.0, 5.0
+    gear = gears.external_gear(z, m, w, bore=3.0)
+    b = prisms(_mesh([gear], ["gear"]), pixel=PIXEL)
+    p, = b.info["parts"]
+    assert p["pattern"]["order"] == z and "rejected" in p["pattern"], p["pattern"]
+    share_unfolded, share_folded = p["pattern"]["side_share"]
+    assert share_folded < 0.85 * share_unfolded
+    assert "gears" not in p  # no gear fit on a rejected fold
+    assert p["built"] and p["is_valid"] and p["closed"]
+    assert p["volume"] == pytest.approx(gear.volume, rel=0.01)
