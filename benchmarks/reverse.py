@@ -513,23 +513,13 @@ def gearbox_prisms(bridge_cache: str | None) -> int:
     if bridge_cache:
         rep, ref_b = bridge_mesh(bridge_cache)
         cases.append(("gearbox, bridge TSDF mesh (dev)", rep, ref_b))
-        # held out: the whole bridge (fit, TSDF, repair) on the held-out gearbox's parameters
-        opts = dict(PRISM_HELDOUT)["planetary_gearbox"]
-        rep, ref_b = bridge_mesh(bridge_cache, opts)
-        tag = ",".join(f"{k}={v}" for k, v in opts.items())
-        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v6; seen by v7, v8)", rep, ref_b))
-        rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_BRIDGE)
-        tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_BRIDGE.items())
-        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
-        rep, ref_b = bridge_mesh(bridge_cache, PRISM_SEEN_V8)
-        tag = ",".join(f"{k}={v}" for k, v in PRISM_SEEN_V8.items())
-        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
-        rep, ref_b = bridge_mesh(bridge_cache, PRISM_SEEN_V8_FOLD)
-        tag = ",".join(f"{k}={v}" for k, v in PRISM_SEEN_V8_FOLD.items())
-        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out to v7; seen by v8)", rep, ref_b))
-        rep, ref_b = bridge_mesh(bridge_cache, PRISM_HELDOUT_V8)
-        tag = ",".join(f"{k}={v}" for k, v in PRISM_HELDOUT_V8.items())
-        cases.append((f"gearbox {tag}, bridge TSDF mesh (held out)", rep, ref_b))
+        # the whole bridge (fit, TSDF, repair) on other gearboxes' parameters: what each was held out to
+        for opts, seen in ((dict(PRISM_HELDOUT)["planetary_gearbox"], "held out to v6; seen by v7, v8"),
+                           (PRISM_HELDOUT_BRIDGE, "held out to v7; seen by v8"), (PRISM_SEEN_V8, "held out to v7; seen by v8"),
+                           (PRISM_SEEN_V8_FOLD, "held out to v7; seen by v8"), (PRISM_HELDOUT_V8, "held out")):
+            rep, ref_b = bridge_mesh(bridge_cache, opts)
+            tag = ",".join(f"{k}={v}" for k, v in opts.items())
+            cases.append((f"gearbox {tag}, bridge TSDF mesh ({seen})", rep, ref_b))
     for name, opts in PRISM_HELDOUT:
         m = tessellate(build_template(name, **opts))
         tag = name + ("" if not opts else " " + ",".join(f"{k}={v}" for k, v in opts.items()))

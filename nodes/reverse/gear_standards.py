@@ -35,7 +35,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-from .gear_teeth import ERR_QUANTILE, FIT_POINTS, FIT_SHARE, MODEL_SAMPLES, Teeth, _lobes, _wedge, gate, involute
+from .gear_teeth import ERR_QUANTILE, FIT_POINTS, FIT_SHARE, Teeth, _half_lobe, _lobes, _wedge, gate, involute
 
 PRESSURE_ANGLE = 20.0  # degrees, ISO 53
 ADDENDUM = 1.0  # ISO 53 basic rack, modules
@@ -67,19 +67,12 @@ def standard_teeth(centre, order: int, phase: float, module: float, internal: bo
                  math.pi / (2 * z) + float(involute(a)))
 
 
-def _offset_lobe(t: Teeth, d: float, m: int = MODEL_SAMPLES) -> np.ndarray:
-    """Half a lobe of the outline (wedge frame, lobe centre on +x), each point moved by d along its normal out of
-    the lobe: the tip arc, the flank down to the root, the root arc to the half period."""
-    p = t.period
-    wa, wf = float(t.half_width(t.tip)), float(t.half_width(t.root))
-    rho_f = np.linspace(t.tip, t.root, m)
-    u_t = np.linspace(0.0, max(wa, 0.0), m // 3)
-    u_r = np.linspace(min(max(wf, 0.0), p / 2), p / 2, m // 3)
-    rho = np.r_[np.full(len(u_t), t.tip), rho_f, np.full(len(u_r), t.root)]
-    u = np.r_[u_t, t.half_width(rho_f), u_r]
-    L = np.c_[rho * np.cos(u), rho * np.sin(u)]
+def _offset_lobe(t: Teeth, d: float) -> np.ndarray:
+    """Half a lobe of the outline (``gear_teeth._half_lobe``), each point moved by d along its normal out of the
+    lobe."""
+    L = _half_lobe(t)
     tg = np.gradient(L, axis=0)
-    n = np.c_[tg[:, 1], -tg[:, 0]]  # the right of the traversal: out of the lobe
+    n = np.c_[tg[:, 1], -tg[:, 0]]  # the right of the traversal (tip arc, flank, root arc): out of the lobe
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     return L + d * n
 

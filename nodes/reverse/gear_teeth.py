@@ -89,10 +89,11 @@ class Teeth:
 
 
 def _half_lobe(t: Teeth, m: int = MODEL_SAMPLES) -> np.ndarray:
-    """Points of half a period of the outline in the wedge frame (lobe centre on +x): tip arc, flank, root arc."""
+    """Points of half a period of the outline in the wedge frame (lobe centre on +x), in order along it: the tip arc,
+    the flank down to the root, the root arc to the half period."""
     p = t.period
     wa, wf = float(t.half_width(t.tip)), float(t.half_width(t.root))
-    rho_f = np.linspace(t.root, t.tip, m)
+    rho_f = np.linspace(t.tip, t.root, m)
     u_t = np.linspace(0.0, max(wa, 0.0), m // 3)
     u_r = np.linspace(min(max(wf, 0.0), p / 2), p / 2, m // 3)
     rho = np.r_[np.full(len(u_t), t.tip), rho_f, np.full(len(u_r), t.root)]
