@@ -16,9 +16,10 @@ face-type accuracy of 0.972 instead of 0.900. A standard gear has one outline pe
 For each listed module near the free fit's, the loop is fitted by that outline moved along its normal by a distance
 d (the surface's offset), over the phase and d (and a ring's tip circle). The module and d are told apart by the
 list: the demo's eroded module-2 gears fit a free module of 1.93-1.96 with d ~ 0 as well as module 2 with d ~ -0.15,
-but 1.75 and 2.25 fit 3-4x worse. The best module is the gear when the offset outline meets the free fit's own
-rule (``gear_teeth.gate``: the 0.9-quantile distance of the teeth it rebuilds within the tolerance) and |d| is within ``MAX_OFFSET`` tolerances. The
-rebuilt outline is the standard gear itself, d = 0: d is reported, not built.
+but 1.75 and 2.25 fit 2.7-8.4x worse (RMS distance) than module 2. The best module is the gear when the offset
+outline meets the free fit's own rule (``gear_teeth.gate``: the 0.9-quantile distance of the teeth it rebuilds
+within the tolerance) and |d| is within ``MAX_OFFSET`` tolerances. The rebuilt outline is the standard gear itself,
+d = 0: d is reported, not built.
 
 Limits. The pressure angle is not measured: on the demo's TSDF gears 25° fits better than the true 20° (the
 rounded tips look steeper), so only ISO 53's 20° is tried. A 14.5° or 25° gear, an unlisted module or a profile
@@ -32,10 +33,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize
-from scipy.spatial import cKDTree
 
-from .gear_teeth import ERR_QUANTILE, FIT_POINTS, FIT_SHARE, Teeth, _half_lobe, _lobes, _wedge, gate, involute
+from .gear_teeth import FIT_POINTS, Teeth, _valid, descend, distances, gate, involute, trimmed_mean_square
 
 PRESSURE_ANGLE = 20.0  # degrees, ISO 53
 ADDENDUM = 1.0  # ISO 53 basic rack, modules
@@ -67,27 +66,6 @@ def standard_teeth(centre, order: int, phase: float, module: float, internal: bo
                  math.pi / (2 * z) + float(involute(a)))
 
 
-def _offset_lobe(t: Teeth, d: float) -> np.ndarray:
-    """Half a lobe of the outline (``gear_teeth._half_lobe``), each point moved by d along its normal out of the
-    lobe."""
-    L = _half_lobe(t)
-    tg = np.gradient(L, axis=0)
-    n = np.c_[tg[:, 1], -tg[:, 0]]  # the right of the traversal (tip arc, flank, root arc): out of the lobe
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    return L + d * n
-
-
-def offset_distances(t: Teeth, d: float, P: np.ndarray) -> np.ndarray:
-    """Each point's distance to the outline offset by d."""
-    return cKDTree(_offset_lobe(t, d)).query(_wedge(P, t.centre, t.phase, t.order))[0]
-
-
-def _trimmed(e: np.ndarray) -> float:
-    e2 = e ** 2
-    k = int(FIT_SHARE * len(e2))
-    return float(np.partition(e2, k)[:k].mean())
-
-
 def fit_standard(P: np.ndarray, free: Teeth, tol: float, internal: bool,
                  mm_per_unit: float = 1.0) -> tuple[Teeth | None, dict]:
     """(the standard gear, what was found) or (None, what was found and why not) for the loop P whose free fit is
@@ -95,12 +73,12 @@ def fit_standard(P: np.ndarray, free: Teeth, tol: float, internal: bool,
 
     Each listed module within MODULE_RANGE of the free fit's: Nelder-Mead over (phase, d[, inner]) from the free
     fit's phase (and tip circle) and d = 0, on the trimmed mean squared distance to the outline offset by d. The
-    best module is taken if the offset outline passes ``gear_teeth.gate`` and |d| is within MAX_OFFSET tolerances. Lengths are
-    in the loop's units, ``mm_per_unit`` mm each (the modules are in mm); ``found["module"]`` is in mm."""
+    best module is taken if the offset outline passes ``gear_teeth.gate`` and |d| is within MAX_OFFSET tolerances.
+    Lengths are in the loop's units, ``mm_per_unit`` mm each (the modules are in mm); ``found["module"]`` is in mm."""
     P = np.asarray(P, float)
     Q = P[np.linspace(0, len(P) - 1, min(len(P), FIT_POINTS)).round().astype(int)]
     z, c = free.order, free.centre
-    free_e = free.errors if free.errors is not None else offset_distances(free, 0.0, P)
+    free_e = free.errors if free.errors is not None else distances(free, P)
     if internal:  # a ring's root circle alone: m (z/2 + 1.25); its tip circle is free
         m0 = free.tip / (z / 2 + DEDENDUM)
     else:  # tip + root = m (z - 0.25)
@@ -108,35 +86,28 @@ def fit_standard(P: np.ndarray, free: Teeth, tol: float, internal: bool,
     m0 *= mm_per_unit
     candidates = [m for m in MODULES if abs(m / m0 - 1) <= MODULE_RANGE]
     if not candidates:
-        return None, {"module": round(m0, 5), "why": f"no standard module within {100 * MODULE_RANGE:g} % of {m0:.4g} mm"}
+        return None, {"module": round(m0, 5),
+                      "why": f"no standard module within {100 * MODULE_RANGE:g} % of {m0:.4g} mm"}
 
     def model(x, m):
         return standard_teeth(c, z, float(x[0]), m / mm_per_unit, internal, float(x[2]) if internal else None)
 
     def cost(x, m):
         t = model(x, m)
-        if not (0 < t.root < t.tip and float(t.half_width(t.tip)) > 0 and float(t.half_width(t.root)) < t.period / 2):
-            return 1e30
-        return _trimmed(offset_distances(t, float(x[1]), Q))
+        return trimmed_mean_square(distances(t, Q, float(x[1]))) if _valid(t) else 1e30
 
     x0 = np.array([free.phase, 0.0] + ([free.root] if internal else []))
     step = np.array([free.period / 40, 0.1 * tol] + ([0.1 * tol] if internal else []))
-    n = len(x0)
-    fits = []
-    for m in candidates:
-        res = minimize(cost, x0, args=(m,), method="Nelder-Mead", options=dict(
-            initial_simplex=np.vstack([x0] + [x0 + np.eye(n)[i] * step[i] for i in range(n)]),
-            xatol=1e-7, fatol=1e-12, maxiter=2000, maxfev=2000))
-        fits.append((float(res.fun), m, np.asarray(res.x)))
-    f, m, x = min(fits, key=lambda s: s[0])
+    fits = [(*descend(cost, x0, step, 1e-7, 2000, args=(m,)), m) for m in candidates]
+    f, x, m = min(fits, key=lambda s: s[0])
     t = model(x, m)
     d = float(x[1])
-    e = offset_distances(t, d, P)
+    e = distances(t, P, d)
     t.errors = e
     found = {"module": m, "offset": round(-d if internal else d, 5),
-             "rms_ratio": round(math.sqrt(_trimmed(e) / max(_trimmed(free_e), 1e-300)), 4)}
-    why = gate(t, P, tol, "the standard outline")
-    found["q90_error"] = round(float(np.quantile(e[~np.isin(_lobes(t, P), t.differing)], ERR_QUANTILE)), 5)
+             "rms_ratio": round(math.sqrt(trimmed_mean_square(e) / max(trimmed_mean_square(free_e), 1e-300)), 4)}
+    why, q = gate(t, P, tol, "the standard outline")
+    found["q90_error"] = round(q, 5)
     if why:
         return None, {**found, "why": why}
     if abs(d) > MAX_OFFSET * tol:

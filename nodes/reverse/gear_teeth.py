@@ -110,9 +110,40 @@ def _wedge(P: np.ndarray, centre: np.ndarray, phase: float, order: int) -> np.nd
     return np.c_[rho * np.cos(u), rho * np.sin(u)]
 
 
-def distances(t: Teeth, P: np.ndarray) -> np.ndarray:
-    """Each point's distance to the outline (to its densely sampled half lobe)."""
-    return cKDTree(_half_lobe(t)).query(_wedge(P, t.centre, t.phase, t.order))[0]
+def distances(t: Teeth, P: np.ndarray, offset: float = 0.0) -> np.ndarray:
+    """Each point's distance to the outline (to its densely sampled half lobe), or to the outline moved by ``offset``
+    along its normal out of the lobe (``gear_standards``: a standard gear on an offset surface)."""
+    L = _half_lobe(t)
+    if offset:
+        tg = np.gradient(L, axis=0)
+        n = np.c_[tg[:, 1], -tg[:, 0]]  # the right of the traversal (tip arc, flank, root arc): out of the lobe
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        L = L + offset * n
+    return cKDTree(L).query(_wedge(P, t.centre, t.phase, t.order))[0]
+
+
+def trimmed_mean_square(e: np.ndarray) -> float:
+    """The mean squared distance of the nearest FIT_SHARE of the points: what the fits minimise (a defect does not
+    pull them)."""
+    e2 = e ** 2
+    k = int(FIT_SHARE * len(e2))
+    return float(np.partition(e2, k)[:k].mean())
+
+
+def descend(cost, x0: np.ndarray, step: np.ndarray, xatol: float, maxiter: int, args=()) -> tuple[float, np.ndarray]:
+    """(cost, x) at the end of a Nelder-Mead run from x0, its first simplex x0 and x0 + step along each axis."""
+    n = len(x0)
+    simplex = np.vstack([x0] + [x0 + np.eye(n)[i] * step[i] for i in range(n)])
+    res = minimize(cost, x0, args=args, method="Nelder-Mead",
+                   options=dict(initial_simplex=simplex, xatol=xatol, fatol=1e-12, maxiter=maxiter, maxfev=maxiter))
+    return float(res.fun), np.asarray(res.x)
+
+
+def _lobes(P: np.ndarray, centre, phase: float, order: int) -> np.ndarray:
+    """The lobe each point of P lies in (0 .. order-1, lobe 0 centred at ``phase``)."""
+    d = np.asarray(P, float) - centre
+    p = 2 * math.pi / order
+    return np.floor(((np.arctan2(d[:, 1], d[:, 0]) - phase + p / 2) % (2 * math.pi)) / p).astype(int) % order
 
 
 def _valid(t: Teeth) -> bool:
@@ -138,7 +169,7 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
     z = np.sum(ds * (r - r.mean()) * np.exp(-1j * order * np.arctan2(d[:, 1], d[:, 0])))
     phase = float(-np.angle(z) / order)
     p = 2 * math.pi / order
-    lobe = np.floor(((np.arctan2(d[:, 1], d[:, 0]) - phase + p / 2) % (2 * math.pi)) / p).astype(int) % order
+    lobe = _lobes(P, centre, phase, order)
     # tip and root: the median over the lobes of each lobe's 98th / 2nd radius percentile (a piece of a neighbour fused
     # to a few teeth, as where the held-out TSDF gearbox's planet touches the sun, does not move them)
     per_lobe = [np.percentile(r[lobe == k], [98, 2]) for k in range(order) if np.any(lobe == k)]
@@ -160,9 +191,7 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
         t = teeth(x)
         if not _valid(t):
             return 1e30
-        e2 = distances(t, Q) ** 2
-        k = int(FIT_SHARE * len(e2))
-        return float(np.partition(e2, k)[:k].mean())
+        return trimmed_mean_square(distances(t, Q))
 
     starts = []
     for q in np.linspace(0.5, 1.0, 11):
@@ -174,44 +203,32 @@ def fit_teeth(P: np.ndarray, centre, order: int, tol: float) -> tuple[Teeth | No
     if starts[0][0] >= 1e30:
         return None, "no valid start"
     step = np.array([p / 40, (tip - root) / 20, (tip - root) / 20, 0.05 * tip, p / 40])
-
-    def descend(x0):
-        simplex = np.vstack([x0] + [x0 + np.eye(5)[i] * step[i] for i in range(5)])
-        res = minimize(cost, x0, method="Nelder-Mead",
-                       options=dict(initial_simplex=simplex, xatol=1e-6, fatol=1e-12, maxiter=4000, maxfev=4000))
-        return float(res.fun), np.asarray(res.x)
-
     # Nelder-Mead from the best starts, and once more from the best end (a simplex that collapsed early)
-    best = min([descend(x) for c, x in starts[:STARTS] if c < 1e30] + [starts[0]], key=lambda s: s[0])
-    best = min(best, descend(best[1]), key=lambda s: s[0])
+    best = min([descend(cost, x, step, 1e-6, 4000) for c, x in starts[:STARTS] if c < 1e30] + [starts[0]],
+               key=lambda s: s[0])
+    best = min(best, descend(cost, best[1], step, 1e-6, 4000), key=lambda s: s[0])
     t = teeth(best[1])
     t.errors = distances(t, P)
-    why = gate(t, P, tol)
+    why, _ = gate(t, P, tol)
     return (None, why) if why else (t, "")
 
 
-def _lobes(t: Teeth, P: np.ndarray) -> np.ndarray:
-    """The lobe each point of P lies in (0 .. order-1, lobe 0 centred at the phase)."""
-    d = np.asarray(P, float) - t.centre
-    p = t.period
-    return np.floor(((np.arctan2(d[:, 1], d[:, 0]) - t.phase + p / 2) % (2 * math.pi)) / p).astype(int) % t.order
-
-
-def gate(t: Teeth, P: np.ndarray, tol: float, what: str = "the fitted outline") -> str:
-    """Why the outline ``t`` (its ``errors`` on P set) does not explain the loop P, or "" when it does; sets
-    ``t.differing``. A tooth with over TOOTH_MISMATCH of its points more than 2 tol off differs (it keeps its
-    measured outline); at most MAX_DIFFERING of the teeth may; the others' 0.9-quantile distance must be within tol
-    (the rebuilt teeth are the ones the outline has to explain)."""
-    lobe = _lobes(t, P)
+def gate(t: Teeth, P: np.ndarray, tol: float, what: str = "the fitted outline") -> tuple[str, float]:
+    """(why the outline ``t``, its ``errors`` on P set, does not explain the loop P, or "" when it does; the 0.9
+    quantile of the rebuilt teeth's distances); sets ``t.differing``. A tooth with over TOOTH_MISMATCH of its
+    points more than 2 tol off differs (it keeps its measured outline); at most MAX_DIFFERING of the teeth may; the
+    others' 0.9-quantile distance must be within tol (the rebuilt teeth are the ones the outline has to explain)."""
+    lobe = _lobes(P, t.centre, t.phase, t.order)
     off = np.bincount(lobe, weights=(t.errors > 2 * tol).astype(float), minlength=t.order) / np.maximum(
         np.bincount(lobe, minlength=t.order), 1)
     t.differing = [int(k) for k in np.flatnonzero(off > TOOTH_MISMATCH)]
+    rebuilt = ~np.isin(lobe, t.differing)
+    q = float(np.quantile(t.errors[rebuilt], ERR_QUANTILE)) if rebuilt.any() else math.inf
     if len(t.differing) > MAX_DIFFERING * t.order:
-        return f"{len(t.differing)} of {t.order} teeth differ from {what}"
-    q = float(np.quantile(t.errors[~np.isin(lobe, t.differing)], ERR_QUANTILE))
+        return f"{len(t.differing)} of {t.order} teeth differ from {what}", q
     if q > tol:
-        return f"{what}'s 0.9-quantile distance {q:.4g} exceeds the tolerance {tol:.4g}"
-    return ""
+        return f"{what}'s 0.9-quantile distance {q:.4g} exceeds the tolerance {tol:.4g}", q
+    return "", q
 
 
 def _crossing(P: np.ndarray, centre: np.ndarray, angle: float, radius: float) -> int:
